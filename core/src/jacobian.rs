@@ -1,0 +1,282 @@
+//! Jacobian kinds, joint groups, closed-form Jacobian derivatives (Appendix II)
+//! and the manipulability measure (9) with its gradient.
+
+use crate::error::KinematicsError;
+use crate::spatial::{ad, bracket, skew, Pose, Twist};
+use crate::tree::KinematicTree;
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix6xX};
+
+/// Which velocity a Jacobian maps joint velocities to. All are expressed in
+/// the reference frame's axes; they differ in the point whose velocity is taken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum JacobianKind {
+    /// `[ṗ; ω]`: the frame origin's linear velocity and the angular velocity,
+    /// in reference axes (Pinocchio's LOCAL_WORLD_ALIGNED). The default.
+    #[default]
+    OriginAligned,
+    /// Murray's spatial velocity `(ġ g⁻¹)^∨`: the velocity of the body point
+    /// at the reference origin. Rigid-body consistent: equal for all frames of one body.
+    Spatial,
+    /// Murray's body velocity `(g⁻¹ ġ)^∨`, in the frame's own axes.
+    Body,
+}
+
+impl JacobianKind {
+    /// Converts in place a Jacobian holding world-axes origin velocities
+    /// (relative to `reference`) into this kind.
+    pub(crate) fn from_world_origin_aligned(
+        self,
+        jac: &mut Matrix6xX<f64>,
+        world_from_ref: &Pose,
+        ref_from_frame: &Pose,
+    ) {
+        let rt = world_from_ref.rotation.inverse().into_inner();
+        let p = ref_from_frame.translation;
+        let rf_t = ref_from_frame.rotation.inverse().into_inner();
+        for mut c in jac.column_iter_mut() {
+            let v = rt * c.fixed_rows::<3>(0);
+            let w = rt * c.fixed_rows::<3>(3);
+            let (v, w) = match self {
+                JacobianKind::OriginAligned => (v, w),
+                JacobianKind::Spatial => (v + p.cross(&w), w),
+                JacobianKind::Body => (rf_t * v, rf_t * w),
+            };
+            c.fixed_rows_mut::<3>(0).copy_from(&v);
+            c.fixed_rows_mut::<3>(3).copy_from(&w);
+        }
+    }
+}
+
+/// Converts in place a spatial Jacobian (reference coordinates) of a frame at
+/// `ref_from_frame` into `kind`.
+pub fn convert_spatial(kind: JacobianKind, jac: &mut Matrix6xX<f64>, ref_from_frame: &Pose) {
+    let p = ref_from_frame.translation;
+    let rf_t = ref_from_frame.rotation.inverse().into_inner();
+    for mut c in jac.column_iter_mut() {
+        let v = c.fixed_rows::<3>(0).into_owned();
+        let w = c.fixed_rows::<3>(3).into_owned();
+        let (v, w) = match kind {
+            JacobianKind::Spatial => (v, w),
+            JacobianKind::OriginAligned => (v - p.cross(&w), w),
+            JacobianKind::Body => (rf_t * (v - p.cross(&w)), rf_t * w),
+        };
+        c.fixed_rows_mut::<3>(0).copy_from(&v);
+        c.fixed_rows_mut::<3>(3).copy_from(&w);
+    }
+}
+
+/// A named, ordered subset of a tree's variables: the columns of a Jacobian.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointGroup {
+    name: String,
+    variables: Vec<usize>,
+    column_of: Vec<Option<usize>>,
+}
+
+impl JointGroup {
+    /// The group of the joints `joint_names`, columns in that order.
+    pub fn new(tree: &KinematicTree, name: &str, joint_names: &[&str]) -> Result<Self, KinematicsError> {
+        let variables = joint_names
+            .iter()
+            .map(|n| tree.variable(n))
+            .collect::<Result<Vec<_>, _>>()?;
+        Self::from_variables(tree, name, variables)
+    }
+
+    /// Every variable of the tree, in `q` order.
+    pub fn all(tree: &KinematicTree) -> Self {
+        let variables = (0..tree.dof()).collect();
+        // Indices 0..dof are valid and distinct, so this cannot fail.
+        match Self::from_variables(tree, "all", variables) {
+            Ok(g) => g,
+            Err(e) => unreachable!("{e}"),
+        }
+    }
+
+    /// The group of variable indices `variables` (columns in that order).
+    pub fn from_variables(tree: &KinematicTree, name: &str, variables: Vec<usize>) -> Result<Self, KinematicsError> {
+        let mut column_of = vec![None; tree.dof()];
+        for (col, &v) in variables.iter().enumerate() {
+            if v >= tree.dof() {
+                return Err(KinematicsError::DimensionMismatch {
+                    what: format!("variable index in group `{name}`"),
+                    expected: tree.dof(),
+                    found: v,
+                });
+            }
+            if column_of[v].replace(col).is_some() {
+                return Err(KinematicsError::DuplicateName(tree.variable_names()[v].to_string()));
+            }
+        }
+        Ok(Self {
+            name: name.to_string(),
+            variables,
+            column_of,
+        })
+    }
+
+    /// The group's name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Number of columns.
+    pub fn len(&self) -> usize {
+        self.variables.len()
+    }
+
+    /// Whether the group has no joints.
+    pub fn is_empty(&self) -> bool {
+        self.variables.is_empty()
+    }
+
+    /// The variable indices, in column order.
+    pub fn variables(&self) -> &[usize] {
+        &self.variables
+    }
+
+    /// The column of variable `variable`, if it belongs to the group.
+    pub fn column(&self, variable: usize) -> Option<usize> {
+        self.column_of.get(variable).copied().flatten()
+    }
+
+    /// Gathers this group's entries of a full `q`-ordered vector.
+    pub fn gather(&self, full: &[f64]) -> DVector<f64> {
+        DVector::from_iterator(self.len(), self.variables.iter().map(|&v| full[v]))
+    }
+
+    pub(crate) fn check_width(&self, width: usize) -> Result<(), KinematicsError> {
+        if width == self.len() {
+            Ok(())
+        } else {
+            Err(KinematicsError::DimensionMismatch {
+                what: format!("Jacobian columns for group `{}`", self.name),
+                expected: self.len(),
+                found: width,
+            })
+        }
+    }
+}
+
+/// One moving joint on the path between two frames.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PathJoint {
+    pub joint: usize,
+    pub variable: usize,
+    /// ±1 (side of the common ancestor) times a mimic multiplier.
+    pub scale: f64,
+}
+
+/// `∂J/∂q_k` for each of `width` columns, from the spatial columns `ξ'_i` of a
+/// serial path (reference coordinates, ordered from the reference outward,
+/// each with its column or `None` outside the group), by Lemma 1 of Appendix II,
+/// then converted to `kind` for the pose `ref_from_frame`.
+pub(crate) fn derivatives_from_spatial_columns(
+    columns: &[(Twist, Option<usize>)],
+    width: usize,
+    kind: JacobianKind,
+    ref_from_frame: &Pose,
+) -> Vec<Matrix6xX<f64>> {
+    let mut js = Matrix6xX::zeros(width);
+    for (xi, col) in columns {
+        if let Some(c) = col {
+            let mut column = js.column_mut(*c);
+            column += xi;
+        }
+    }
+    let mut d = vec![Matrix6xX::zeros(width); width];
+    for (i, (xi_i, col_i)) in columns.iter().enumerate() {
+        let Some(ci) = col_i else { continue };
+        for (xi_j, col_j) in &columns[..i] {
+            if let Some(cj) = col_j {
+                let mut column = d[*cj].column_mut(*ci);
+                column += bracket(xi_j, xi_i);
+            }
+        }
+    }
+    match kind {
+        JacobianKind::Spatial => d,
+        JacobianKind::OriginAligned => {
+            // J_o = T(p) J_s with T(p) = [[I, −S(p)], [0, I]] and ∂p/∂q_k = J_o[0..3, k].
+            let p = ref_from_frame.translation;
+            let shift = |m: &Matrix6xX<f64>| {
+                let mut out = m.clone();
+                for mut c in out.column_iter_mut() {
+                    let w = c.fixed_rows::<3>(3).into_owned();
+                    let mut v = c.fixed_rows_mut::<3>(0);
+                    v -= p.cross(&w);
+                }
+                out
+            };
+            let jo = shift(&js);
+            d.iter()
+                .enumerate()
+                .map(|(k, dk)| {
+                    let mut out = shift(dk);
+                    let dp = jo.fixed_view::<3, 1>(0, k).into_owned();
+                    let s_dp: Matrix3<f64> = skew(&dp);
+                    let corr = s_dp * js.fixed_rows::<3>(3);
+                    let mut top = out.fixed_rows_mut::<3>(0);
+                    top -= corr;
+                    out
+                })
+                .collect()
+        }
+        JacobianKind::Body => {
+            let adi = ref_from_frame.adjoint_inverse();
+            d.iter()
+                .enumerate()
+                .map(|(k, dk)| {
+                    let xk: Twist = js.column(k).into_owned();
+                    adi * (dk - ad(&xk) * &js)
+                })
+                .collect()
+        }
+    }
+}
+
+/// The manipulability `γ_m = √det(JJᵀ)` (9) and its gradient
+/// `∂γ_m/∂q_k = γ_m · tr(μ⁻¹ ∂J/∂q_k Jᵀ)`, `μ = JJᵀ` (Sec. IV-C.1).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Manipulability {
+    /// `γ_m`.
+    pub value: f64,
+    /// `∂γ_m/∂q`, one entry per derivative passed (normally one per column).
+    pub gradient: DVector<f64>,
+}
+
+impl Manipulability {
+    /// Evaluates (9) from a Jacobian (any number of rows, e.g. only the
+    /// translational ones) and its derivatives `∂J/∂q_k`, `k` over columns.
+    /// At a singular configuration (`μ` not positive definite) the value is 0
+    /// and the gradient is zero: the measure has no useful direction there.
+    pub fn new(jac: &DMatrix<f64>, derivatives: &[DMatrix<f64>]) -> Self {
+        let n = derivatives.len();
+        let mu = jac * jac.transpose();
+        let zero = || Self {
+            value: 0.0,
+            gradient: DVector::zeros(n),
+        };
+        let Some(chol) = mu.clone().cholesky() else { return zero() };
+        let det = chol.determinant();
+        if !(det.is_finite() && det > 0.0) {
+            return zero();
+        }
+        let value = det.sqrt();
+        // W = μ⁻¹ J, so tr(μ⁻¹ dJ Jᵀ) = Σ (W ∘ dJ).
+        let w = chol.solve(jac);
+        let gradient = DVector::from_iterator(
+            n,
+            derivatives.iter().map(|dk| value * w.component_mul(dk).sum()),
+        );
+        Self { value, gradient }
+    }
+
+    /// (9) over selected rows of a 6-row Jacobian and its derivatives
+    /// (e.g. rows `0..3` for the translational manipulability).
+    pub fn of_rows(jac: &Matrix6xX<f64>, derivatives: &[Matrix6xX<f64>], rows: std::ops::Range<usize>) -> Self {
+        let pick = |m: &Matrix6xX<f64>| DMatrix::from_fn(rows.len(), m.ncols(), |r, c| m[(rows.start + r, c)]);
+        let d: Vec<DMatrix<f64>> = derivatives.iter().map(pick).collect();
+        Self::new(&pick(jac), &d)
+    }
+}

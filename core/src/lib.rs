@@ -1,0 +1,30 @@
+//! # qpstack-core
+//!
+//! The mathematical core of qpstack: SE(3) spatial algebra ([`spatial`]),
+//! kinematic trees built from plain data ([`tree`]), a state whose poses are
+//! always current ([`state`]), Jacobians of every kind with closed-form
+//! derivatives and manipulability ([`jacobian`]), serial chains ([`chain`]),
+//! virtual kinematic chains ([`vkc`]) and a finite-difference checker ([`fd`]).
+//!
+//! Conventions: twists are `[v; ω]` (linear first), wrenches `[f; τ]`,
+//! SI units, `f64` only. Equation numbers refer to the paper in
+//! `paper/vkc-dual-arm-paper.md` (Wang et al., "Cooperative control of a
+//! serial-to-parallel structure using a virtual kinematic chain").
+#![deny(missing_docs)]
+
+pub mod chain;
+pub mod error;
+pub mod fd;
+pub mod jacobian;
+pub mod spatial;
+pub mod state;
+pub mod tree;
+pub mod vkc;
+
+pub use chain::{concatenate, SerialChain};
+pub use error::KinematicsError;
+pub use jacobian::{JacobianKind, JointGroup, Manipulability};
+pub use spatial::{Pose, Twist, Wrench};
+pub use state::KinematicState;
+pub use tree::{JointKind, JointLimits, JointSpec, KinematicTree, LinkId, MimicSpec};
+pub use vkc::{virtual_end_effector, ExtendedChain, VirtualChain, VirtualJoint, VirtualJointKind};

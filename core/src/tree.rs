@@ -1,0 +1,606 @@
+//! Kinematic trees of links and joints, built from plain data.
+//!
+//! A [`KinematicTree`] is immutable once built (`Clone + Send`, plain `Vec`s
+//! and index ids). Joints are stored in topological order, so forward
+//! kinematics is one pass. Every revolute, continuous or prismatic joint that
+//! is neither locked nor a mimic is a *variable*: a column of the Jacobians
+//! and an entry of `q`, in depth-first order from the root.
+
+use crate::error::{closest_names, KinematicsError};
+use crate::spatial::Pose;
+use nalgebra::{Rotation3, Vector3};
+
+/// Index of a link (frame) in a [`KinematicTree`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct LinkId(pub usize);
+
+/// The type of a joint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JointKind {
+    /// Rotation about the axis, with position limits.
+    Revolute,
+    /// Rotation about the axis, without position limits.
+    Continuous,
+    /// Translation along the axis.
+    Prismatic,
+    /// No motion.
+    Fixed,
+}
+
+impl JointKind {
+    /// Whether the joint moves (revolute, continuous or prismatic).
+    pub fn is_movable(self) -> bool {
+        !matches!(self, JointKind::Fixed)
+    }
+}
+
+/// Position and velocity limits of a joint (rad or m, rad/s or m/s).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointLimits {
+    /// Hard lower position limit (`-∞` for continuous joints).
+    pub lower: f64,
+    /// Hard upper position limit (`+∞` for continuous joints).
+    pub upper: f64,
+    /// Velocity limit (`+∞` where none is given).
+    pub velocity: f64,
+    /// Soft lower limit (a safety controller's), inside the hard one.
+    pub soft_lower: f64,
+    /// Soft upper limit, inside the hard one.
+    pub soft_upper: f64,
+}
+
+impl JointLimits {
+    /// No limits at all.
+    pub fn unlimited() -> Self {
+        Self {
+            lower: f64::NEG_INFINITY,
+            upper: f64::INFINITY,
+            velocity: f64::INFINITY,
+            soft_lower: f64::NEG_INFINITY,
+            soft_upper: f64::INFINITY,
+        }
+    }
+
+    /// Hard position limits and a velocity limit; soft limits equal the hard ones.
+    pub fn new(lower: f64, upper: f64, velocity: f64) -> Self {
+        Self {
+            lower,
+            upper,
+            velocity,
+            soft_lower: lower,
+            soft_upper: upper,
+        }
+    }
+
+    fn validate(&self, joint: &str) -> Result<(), KinematicsError> {
+        let bad = |reason: String| KinematicsError::InvalidLimits {
+            joint: joint.to_string(),
+            reason,
+        };
+        let values = [self.lower, self.upper, self.soft_lower, self.soft_upper, self.velocity];
+        if values.iter().any(|v| v.is_nan()) {
+            return Err(bad("a limit is NaN".into()));
+        }
+        if self.lower > self.upper {
+            return Err(bad(format!("lower {} > upper {}", self.lower, self.upper)));
+        }
+        if self.soft_lower > self.soft_upper {
+            return Err(bad(format!(
+                "soft lower {} > soft upper {}",
+                self.soft_lower, self.soft_upper
+            )));
+        }
+        if self.velocity < 0.0 {
+            return Err(bad(format!("negative velocity limit {}", self.velocity)));
+        }
+        Ok(())
+    }
+}
+
+/// A joint that follows another: `q = multiplier · q_target + offset`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MimicSpec {
+    /// The joint followed.
+    pub joint: String,
+    /// Multiplier (1 by default in URDF).
+    pub multiplier: f64,
+    /// Offset (0 by default in URDF).
+    pub offset: f64,
+}
+
+/// Plain-data description of one joint, as given to [`KinematicTree::new`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointSpec {
+    /// Unique joint name.
+    pub name: String,
+    /// Joint type.
+    pub kind: JointKind,
+    /// Parent link name.
+    pub parent: String,
+    /// Child link name.
+    pub child: String,
+    /// Pose of the joint frame (= child frame at q = 0) in the parent frame.
+    pub origin: Pose,
+    /// Motion axis in the joint frame (normalised when the tree is built).
+    pub axis: Vector3<f64>,
+    /// Limits.
+    pub limits: JointLimits,
+    /// Mimic relation, if any.
+    pub mimic: Option<MimicSpec>,
+}
+
+impl JointSpec {
+    /// A joint with no limits and no mimic.
+    pub fn new(
+        name: &str,
+        kind: JointKind,
+        parent: &str,
+        child: &str,
+        origin: Pose,
+        axis: Vector3<f64>,
+    ) -> Self {
+        Self {
+            name: name.to_string(),
+            kind,
+            parent: parent.to_string(),
+            child: child.to_string(),
+            origin,
+            axis,
+            limits: JointLimits::unlimited(),
+            mimic: None,
+        }
+    }
+
+    /// The same joint with these limits.
+    pub fn with_limits(mut self, limits: JointLimits) -> Self {
+        self.limits = limits;
+        self
+    }
+}
+
+/// How a joint's value is obtained.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Motion {
+    /// No motion (fixed or locked joint).
+    Fixed,
+    /// Driven by variable `index` of `q`, scaled: `value = scale · q[index] + offset`
+    /// (`scale = 1, offset = 0` for an independent joint; a mimic otherwise).
+    Variable {
+        /// Index in `q`.
+        index: usize,
+        /// Multiplier.
+        scale: f64,
+        /// Offset.
+        offset: f64,
+    },
+}
+
+/// A joint of a built tree.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Joint {
+    /// The joint's description (axis normalised).
+    pub spec: JointSpec,
+    /// Parent link.
+    pub parent: LinkId,
+    /// Child link.
+    pub child: LinkId,
+    /// How its value is obtained.
+    pub motion: Motion,
+}
+
+impl Joint {
+    /// The pose of the child in the parent for joint value `value`.
+    pub fn parent_from_child(&self, value: f64) -> Pose {
+        let s = &self.spec;
+        match s.kind {
+            JointKind::Fixed => s.origin,
+            JointKind::Revolute | JointKind::Continuous => Pose::new(
+                s.origin.rotation * Rotation3::from_scaled_axis(s.axis * value),
+                s.origin.translation,
+            ),
+            JointKind::Prismatic => Pose::new(
+                s.origin.rotation,
+                s.origin.translation + s.origin.rotation * (s.axis * value),
+            ),
+        }
+    }
+}
+
+/// A link (frame) of a built tree.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Link {
+    /// Unique link name.
+    pub name: String,
+    /// The joint whose child this link is (`None` for the root).
+    pub parent_joint: Option<usize>,
+    /// The moving joints from the root to this link, root first (indices into joints).
+    pub support: Vec<usize>,
+}
+
+/// A tree of links and joints; see the module docs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KinematicTree {
+    links: Vec<Link>,
+    /// Joints in topological order (a parent link's joint before its children's).
+    joints: Vec<Joint>,
+    /// For each variable, the index of its joint.
+    variables: Vec<usize>,
+}
+
+impl KinematicTree {
+    /// Builds and validates a tree from link names and joint descriptions.
+    ///
+    /// Fails on duplicate names, joints naming missing links, links with two
+    /// parents, anything but exactly one root, cycles, zero axes, unordered or
+    /// NaN limits, non-finite origins and mimics of non-movable joints.
+    pub fn new(links: &[String], joints: Vec<JointSpec>) -> Result<Self, KinematicsError> {
+        let mut link_index = std::collections::HashMap::new();
+        for (i, name) in links.iter().enumerate() {
+            if link_index.insert(name.as_str(), i).is_some() {
+                return Err(KinematicsError::DuplicateName(name.clone()));
+            }
+        }
+        let mut seen_joints = std::collections::HashSet::new();
+        let mut parent_of: Vec<Option<usize>> = vec![None; links.len()];
+        let mut resolved: Vec<(JointSpec, usize, usize)> = Vec::with_capacity(joints.len());
+        for (ji, mut spec) in joints.into_iter().enumerate() {
+            if !seen_joints.insert(spec.name.clone()) {
+                return Err(KinematicsError::DuplicateName(spec.name));
+            }
+            let find = |name: &str, role| {
+                link_index.get(name).copied().ok_or_else(|| KinematicsError::MissingLink {
+                    joint: spec.name.clone(),
+                    role,
+                    link: name.to_string(),
+                })
+            };
+            let parent = find(&spec.parent, "parent")?;
+            let child = find(&spec.child, "child")?;
+            if let Some(first) = parent_of[child] {
+                let first: &JointSpec = &resolved[first].0;
+                return Err(KinematicsError::MultipleParents {
+                    link: spec.child.clone(),
+                    first: first.name.clone(),
+                    second: spec.name.clone(),
+                });
+            }
+            parent_of[child] = Some(ji);
+            let o = &spec.origin;
+            if o.translation.iter().any(|v| !v.is_finite())
+                || o.rotation.matrix().iter().any(|v| !v.is_finite())
+            {
+                return Err(KinematicsError::NonFinite(format!("origin of joint `{}`", spec.name)));
+            }
+            if spec.kind.is_movable() {
+                let n = spec.axis.norm();
+                if !(n.is_finite() && n > 1e-12) {
+                    return Err(KinematicsError::ZeroAxis(spec.name));
+                }
+                spec.axis /= n;
+            }
+            if spec.kind == JointKind::Continuous {
+                spec.limits.lower = f64::NEG_INFINITY;
+                spec.limits.upper = f64::INFINITY;
+                spec.limits.soft_lower = f64::NEG_INFINITY;
+                spec.limits.soft_upper = f64::INFINITY;
+            }
+            spec.limits.validate(&spec.name)?;
+            resolved.push((spec, parent, child));
+        }
+        let roots: Vec<usize> = (0..links.len()).filter(|&l| parent_of[l].is_none()).collect();
+        let root = match roots.as_slice() {
+            [r] => *r,
+            [] => return Err(KinematicsError::NotATree("there is no root link (a cycle)".into())),
+            many => {
+                let names: Vec<&str> = many.iter().take(5).map(|&l| links[l].as_str()).collect();
+                return Err(KinematicsError::NotATree(format!(
+                    "{} links have no parent ({}{}): a tree has one root",
+                    many.len(),
+                    names.join(", "),
+                    if many.len() > 5 { ", ..." } else { "" }
+                )));
+            }
+        };
+        // Depth-first order from the root, children in declaration order.
+        let mut children: Vec<Vec<usize>> = vec![Vec::new(); links.len()];
+        for (ji, (_, parent, _)) in resolved.iter().enumerate() {
+            children[*parent].push(ji);
+        }
+        let mut order = Vec::with_capacity(resolved.len());
+        let mut stack: Vec<usize> = children[root].iter().rev().copied().collect();
+        while let Some(ji) = stack.pop() {
+            order.push(ji);
+            let child = resolved[ji].2;
+            stack.extend(children[child].iter().rev().copied());
+        }
+        if order.len() != resolved.len() {
+            let unreached = (0..links.len())
+                .find(|&l| l != root && !order.iter().any(|&ji| resolved[ji].2 == l))
+                .map(|l| links[l].clone())
+                .unwrap_or_default();
+            return Err(KinematicsError::NotATree(format!(
+                "link `{unreached}` is on a cycle, not reachable from root `{}`",
+                links[root]
+            )));
+        }
+        Self::assemble(links, root, resolved, order)
+    }
+
+    fn assemble(
+        link_names: &[String],
+        root: usize,
+        resolved: Vec<(JointSpec, usize, usize)>,
+        order: Vec<usize>,
+    ) -> Result<Self, KinematicsError> {
+        // Reindex links: root first, then in joint order.
+        let mut new_link = vec![usize::MAX; link_names.len()];
+        new_link[root] = 0;
+        let mut link_order = vec![root];
+        for &ji in &order {
+            new_link[resolved[ji].2] = link_order.len();
+            link_order.push(resolved[ji].2);
+        }
+        let mut specs: Vec<Option<(JointSpec, usize, usize)>> = resolved.into_iter().map(Some).collect();
+        let mut joints = Vec::with_capacity(order.len());
+        for &ji in &order {
+            if let Some((spec, parent, child)) = specs[ji].take() {
+                joints.push(Joint {
+                    spec,
+                    parent: LinkId(new_link[parent]),
+                    child: LinkId(new_link[child]),
+                    motion: Motion::Fixed,
+                });
+            }
+        }
+        let links = link_order
+            .iter()
+            .enumerate()
+            .map(|(i, &old)| Link {
+                name: link_names[old].clone(),
+                parent_joint: if i == 0 { None } else { Some(i - 1) },
+                support: Vec::new(),
+            })
+            .collect();
+        let mut tree = Self {
+            links,
+            joints,
+            variables: Vec::new(),
+        };
+        tree.resolve_motions()?;
+        Ok(tree)
+    }
+
+    /// Numbers the variables (depth-first), resolves mimics, and fills supports.
+    fn resolve_motions(&mut self) -> Result<(), KinematicsError> {
+        self.variables.clear();
+        for ji in 0..self.joints.len() {
+            let j = &self.joints[ji];
+            let independent = j.spec.kind.is_movable() && j.spec.mimic.is_none();
+            self.joints[ji].motion = if independent {
+                self.variables.push(ji);
+                Motion::Variable {
+                    index: self.variables.len() - 1,
+                    scale: 1.0,
+                    offset: 0.0,
+                }
+            } else {
+                Motion::Fixed
+            };
+        }
+        for ji in 0..self.joints.len() {
+            let Some(m) = self.joints[ji].spec.mimic.clone() else { continue };
+            if !self.joints[ji].spec.kind.is_movable() {
+                continue;
+            }
+            let target = self.joints.iter().position(|j| j.spec.name == m.joint);
+            let motion = target.map(|t| self.joints[t].motion);
+            match motion {
+                Some(Motion::Variable { index, .. }) => {
+                    self.joints[ji].motion = Motion::Variable {
+                        index,
+                        scale: m.multiplier,
+                        offset: m.offset,
+                    }
+                }
+                _ => {
+                    return Err(KinematicsError::InvalidMimic {
+                        joint: self.joints[ji].spec.name.clone(),
+                        target: m.joint,
+                    })
+                }
+            }
+        }
+        for li in 0..self.links.len() {
+            let support = match self.links[li].parent_joint {
+                None => Vec::new(),
+                Some(ji) => {
+                    let parent = self.joints[ji].parent.0;
+                    let mut s = self.links[parent].support.clone();
+                    if matches!(self.joints[ji].motion, Motion::Variable { .. }) {
+                        s.push(ji);
+                    }
+                    s
+                }
+            };
+            self.links[li].support = support;
+        }
+        Ok(())
+    }
+
+    /// The links, root first.
+    pub fn links(&self) -> &[Link] {
+        &self.links
+    }
+
+    /// The joints, in topological order.
+    pub fn joints(&self) -> &[Joint] {
+        &self.joints
+    }
+
+    /// The root link.
+    pub fn root(&self) -> LinkId {
+        LinkId(0)
+    }
+
+    /// Number of variables (length of `q`).
+    pub fn dof(&self) -> usize {
+        self.variables.len()
+    }
+
+    /// The joint of variable `index`.
+    pub fn variable_joint(&self, index: usize) -> &Joint {
+        &self.joints[self.variables[index]]
+    }
+
+    /// Variable names, in `q` (and Jacobian column) order.
+    pub fn variable_names(&self) -> Vec<&str> {
+        self.variables.iter().map(|&j| self.joints[j].spec.name.as_str()).collect()
+    }
+
+    /// The link named `name`; the error lists the closest names on a typo.
+    pub fn link(&self, name: &str) -> Result<LinkId, KinematicsError> {
+        self.links
+            .iter()
+            .position(|l| l.name == name)
+            .map(LinkId)
+            .ok_or_else(|| KinematicsError::FrameNotFound {
+                name: name.to_string(),
+                closest: closest_names(name, self.links.iter().map(|l| l.name.as_str())),
+            })
+    }
+
+    /// The name of a link.
+    pub fn link_name(&self, id: LinkId) -> &str {
+        &self.links[id.0].name
+    }
+
+    /// The index in `q` of the variable joint named `name`.
+    pub fn variable(&self, name: &str) -> Result<usize, KinematicsError> {
+        self.variables
+            .iter()
+            .position(|&j| self.joints[j].spec.name == name)
+            .ok_or_else(|| KinematicsError::JointNotFound {
+                name: name.to_string(),
+                closest: closest_names(name, self.variable_names()),
+            })
+    }
+
+    /// The tree with `name` held at `value`: the joint becomes fixed (its
+    /// origin absorbs the motion) and stops being a variable; joints that
+    /// mimic it are locked at `multiplier · value + offset`.
+    pub fn lock_joint(mut self, name: &str, value: f64) -> Result<Self, KinematicsError> {
+        if !value.is_finite() {
+            return Err(KinematicsError::NonFinite(format!("lock value of `{name}`")));
+        }
+        let ji = self.variable(name).map(|v| self.variables[v])?;
+        let mut locks = vec![(ji, value)];
+        for (k, j) in self.joints.iter().enumerate() {
+            if let Some(m) = &j.spec.mimic {
+                if m.joint == name {
+                    locks.push((k, m.multiplier * value + m.offset));
+                }
+            }
+        }
+        for (k, v) in locks {
+            let j = &mut self.joints[k];
+            j.spec.origin = j.parent_from_child(v);
+            j.spec.kind = JointKind::Fixed;
+            j.spec.mimic = None;
+        }
+        self.resolve_motions()?;
+        Ok(self)
+    }
+
+    /// The tree with a planar mobile base above its root: links `world`,
+    /// `base_x_link`, `base_y_link` and joints `base_x`, `base_y` (prismatic
+    /// along world x and y) then `base_yaw` (revolute about z), so the old
+    /// root's pose in the world is `Trans(x, y, 0)·Rz(yaw)`.
+    pub fn with_mobile_base(self) -> Result<Self, KinematicsError> {
+        let root = self.links[0].name.clone();
+        let mut links = vec!["world".to_string(), "base_x_link".into(), "base_y_link".into()];
+        links.extend(self.links.iter().map(|l| l.name.clone()));
+        let base = [
+            ("base_x", JointKind::Prismatic, "world", "base_x_link", Vector3::x()),
+            ("base_y", JointKind::Prismatic, "base_x_link", "base_y_link", Vector3::y()),
+            ("base_yaw", JointKind::Continuous, "base_y_link", root.as_str(), Vector3::z()),
+        ];
+        let mut joints: Vec<JointSpec> = base
+            .into_iter()
+            .map(|(n, k, p, c, a)| JointSpec::new(n, k, p, c, Pose::identity(), a))
+            .collect();
+        joints.extend(self.joints.into_iter().map(|j| j.spec));
+        Self::new(&links, joints)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(v: &[&str]) -> Vec<String> {
+        v.iter().map(|s| s.to_string()).collect()
+    }
+
+    fn rev(name: &str, parent: &str, child: &str) -> JointSpec {
+        JointSpec::new(name, JointKind::Revolute, parent, child, Pose::identity(), Vector3::z())
+    }
+
+    #[test]
+    fn variables_are_numbered_depth_first() {
+        let t = KinematicTree::new(
+            &names(&["a", "b", "c", "d"]),
+            vec![rev("j2", "a", "c"), rev("j1", "a", "b"), rev("j3", "b", "d")],
+        )
+        .unwrap();
+        assert_eq!(t.variable_names(), vec!["j2", "j1", "j3"]);
+        assert_eq!(t.link_name(t.root()), "a");
+    }
+
+    #[test]
+    fn structural_errors_name_the_element() {
+        let err = |links: &[&str], joints| KinematicTree::new(&names(links), joints).unwrap_err();
+        assert!(matches!(err(&["a", "b"], vec![rev("j", "a", "x")]), KinematicsError::MissingLink { .. }));
+        assert!(matches!(
+            err(&["a", "b", "c"], vec![rev("j1", "a", "b"), rev("j2", "c", "b")]),
+            KinematicsError::MultipleParents { .. }
+        ));
+        assert!(matches!(
+            err(&["a", "b", "c"], vec![rev("j1", "a", "b"), rev("j2", "b", "c"), rev("j3", "c", "b")]),
+            KinematicsError::MultipleParents { .. }
+        ));
+        assert!(matches!(
+            err(&["a", "b"], vec![rev("j1", "a", "b"), rev("j2", "b", "a")]),
+            KinematicsError::NotATree(_)
+        ));
+        assert!(matches!(err(&["a", "b", "c"], vec![rev("j1", "a", "b")]), KinematicsError::NotATree(_)));
+        let mut zero = rev("j", "a", "b");
+        zero.axis = Vector3::zeros();
+        assert_eq!(err(&["a", "b"], vec![zero]), KinematicsError::ZeroAxis("j".into()));
+        let bad = rev("j", "a", "b").with_limits(JointLimits::new(1.0, -1.0, 1.0));
+        assert!(matches!(err(&["a", "b"], vec![bad]), KinematicsError::InvalidLimits { .. }));
+        assert!(matches!(err(&["a", "a"], vec![]), KinematicsError::DuplicateName(_)));
+    }
+
+    #[test]
+    fn a_typo_suggests_the_closest_frame() {
+        let t = KinematicTree::new(&names(&["base", "l_gripper_tool_frame"]), vec![rev("j", "base", "l_gripper_tool_frame")])
+            .unwrap();
+        match t.link("l_griper_tool_frame") {
+            Err(KinematicsError::FrameNotFound { closest, .. }) => assert_eq!(closest[0], "l_gripper_tool_frame"),
+            other => panic!("expected FrameNotFound, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn locking_removes_the_variable_and_its_mimics() {
+        let mut m = rev("m", "a", "c");
+        m.mimic = Some(MimicSpec { joint: "j".into(), multiplier: 2.0, offset: 0.1 });
+        let t = KinematicTree::new(&names(&["a", "b", "c"]), vec![rev("j", "a", "b"), m]).unwrap();
+        assert_eq!(t.dof(), 1);
+        assert!(matches!(t.joints()[1].motion, Motion::Variable { index: 0, scale, .. } if scale == 2.0));
+        let locked = t.lock_joint("j", 0.5).unwrap();
+        assert_eq!(locked.dof(), 0);
+        let angle = crate::spatial::rotation_log(&locked.joints()[1].spec.origin.rotation).z;
+        assert!((angle - 1.1).abs() < 1e-12);
+    }
+}
