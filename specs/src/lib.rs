@@ -1,1 +1,7 @@
-//! specs
+//! # qpstack-specs
+//!
+//! The `qpstack` command-line program and what it runs: the kinematics
+//! report ([`kinematics_report`]); RON specs and the scenario runner follow.
+#![deny(missing_docs)]
+
+pub mod kinematics_report;

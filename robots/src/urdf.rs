@@ -1,0 +1,150 @@
+//! URDF loading into a [`KinematicTree`].
+//!
+//! # What is read, and what is not
+//! - Links (names only) and joints: type, parent, child, origin (`xyz`, `rpy`),
+//!   axis, `<limit>` (lower, upper, velocity), `<safety_controller>` soft
+//!   limits, and `<mimic>` (followed: a mimic joint is not a variable).
+//! - Ignored: inertias, visuals, collisions, meshes, materials, transmissions,
+//!   Gazebo and sensor extensions.
+//! - `floating` and `planar` joints are not supported (an error names them).
+//! - A joint without a `<limit>` element is unlimited; a safety controller
+//!   without soft limits (both 0) leaves the soft limits at the hard ones.
+
+use nalgebra::Vector3;
+use qpstack_core::{JointKind, JointLimits, JointSpec, KinematicTree, KinematicsError, MimicSpec, Pose};
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+
+/// Options of [`load_urdf`] and [`parse_urdf`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct UrdfOptions {
+    /// Add the planar base `base_x`, `base_y`, `base_yaw` above the URDF root.
+    pub mobile_base: bool,
+    /// Joints held at a value: they become fixed and stop being variables.
+    pub locked: Vec<(String, f64)>,
+}
+
+/// Why a URDF could not be loaded.
+#[derive(Debug, Error)]
+pub enum UrdfError {
+    /// The file could not be read.
+    #[error("cannot read URDF `{path}`: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The XML is malformed or is not a URDF robot.
+    #[error("{origin}: not a valid URDF: {message}")]
+    Parse {
+        /// File name or description of the text.
+        origin: String,
+        /// The parser's message.
+        message: String,
+    },
+    /// A joint type qpstack does not model.
+    #[error("{origin}: joint `{joint}` has type `{kind}`, which is not supported (use revolute, continuous, prismatic or fixed)")]
+    UnsupportedJoint {
+        /// File name or description of the text.
+        origin: String,
+        /// The joint.
+        joint: String,
+        /// Its type.
+        kind: String,
+    },
+    /// No shipped robot has this name.
+    #[error("no shipped robot named `{name}` (shipped: {shipped})")]
+    UnknownRobot {
+        /// The name asked for.
+        name: String,
+        /// The shipped names.
+        shipped: String,
+    },
+    /// The links and joints do not form a valid tree, or a name is wrong.
+    #[error("{origin}: {source}")]
+    Kinematics {
+        /// File name or description of the text.
+        origin: String,
+        /// What is wrong.
+        source: KinematicsError,
+    },
+}
+
+/// Loads the URDF file at `path`.
+pub fn load_urdf(path: &Path, options: &UrdfOptions) -> Result<KinematicTree, UrdfError> {
+    let text = std::fs::read_to_string(path).map_err(|source| UrdfError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse_urdf(&text, &path.display().to_string(), options)
+}
+
+/// Parses URDF text; `origin` names it in error messages.
+pub fn parse_urdf(text: &str, origin: &str, options: &UrdfOptions) -> Result<KinematicTree, UrdfError> {
+    let robot = urdf_rs::read_from_string(text).map_err(|e| UrdfError::Parse {
+        origin: origin.to_string(),
+        message: e.to_string(),
+    })?;
+    let kin = |source| UrdfError::Kinematics {
+        origin: origin.to_string(),
+        source,
+    };
+    let links: Vec<String> = robot.links.iter().map(|l| l.name.clone()).collect();
+    let joints = robot
+        .joints
+        .iter()
+        .map(|j| joint_spec(j, origin))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut tree = KinematicTree::new(&links, joints).map_err(kin)?;
+    if options.mobile_base {
+        tree = tree.with_mobile_base().map_err(kin)?;
+    }
+    for (name, value) in &options.locked {
+        tree = tree.lock_joint(name, *value).map_err(kin)?;
+    }
+    Ok(tree)
+}
+
+fn joint_spec(j: &urdf_rs::Joint, origin: &str) -> Result<JointSpec, UrdfError> {
+    use urdf_rs::JointType;
+    let kind = match j.joint_type {
+        JointType::Revolute => JointKind::Revolute,
+        JointType::Continuous => JointKind::Continuous,
+        JointType::Prismatic => JointKind::Prismatic,
+        JointType::Fixed => JointKind::Fixed,
+        ref other => {
+            return Err(UrdfError::UnsupportedJoint {
+                origin: origin.to_string(),
+                joint: j.name.clone(),
+                kind: format!("{other:?}").to_lowercase(),
+            })
+        }
+    };
+    let pose = Pose::from_xyz_rpy(*j.origin.xyz, *j.origin.rpy);
+    let axis = Vector3::from(*j.axis.xyz);
+    let mut spec = JointSpec::new(&j.name, kind, &j.parent.link, &j.child.link, pose, axis);
+    spec.limits = limits(j);
+    spec.mimic = j.mimic.as_ref().map(|m| MimicSpec {
+        joint: m.joint.clone(),
+        multiplier: m.multiplier.unwrap_or(1.0),
+        offset: m.offset.unwrap_or(0.0),
+    });
+    Ok(spec)
+}
+
+fn limits(j: &urdf_rs::Joint) -> JointLimits {
+    let l = &j.limit;
+    let given = !(l.lower == 0.0 && l.upper == 0.0 && l.velocity == 0.0);
+    if !given {
+        return JointLimits::unlimited();
+    }
+    let mut limits = JointLimits::new(l.lower, l.upper, l.velocity);
+    if let Some(sc) = &j.safety_controller {
+        if !(sc.soft_lower_limit == 0.0 && sc.soft_upper_limit == 0.0) {
+            limits.soft_lower = sc.soft_lower_limit.max(l.lower);
+            limits.soft_upper = sc.soft_upper_limit.min(l.upper);
+        }
+    }
+    limits
+}
