@@ -34,7 +34,11 @@ impl SerialChain {
             }
         }
         let group = JointGroup::from_variables(tree, &format!("{base}->{tip}"), variables)?;
-        Ok(Self { base: b, tip: t, group })
+        Ok(Self {
+            base: b,
+            tip: t,
+            group,
+        })
     }
 
     /// The base frame.
@@ -67,10 +71,15 @@ impl SerialChain {
 /// chain (ending at frame `m`) with the spatial Jacobian `J_b` of a distal
 /// chain expressed in `m`, where `g = base_from_m`. This is (1) applied to
 /// Jacobians: `B_i = [J_bt, Ad_{g_bt} J_te_i]` and `C = [J_bt, Ad_{g_bt} J_tv]`.
-pub fn concatenate(proximal: &Matrix6xX<f64>, base_from_m: &Pose, distal: &Matrix6xX<f64>) -> Matrix6xX<f64> {
+pub fn concatenate(
+    proximal: &Matrix6xX<f64>,
+    base_from_m: &Pose,
+    distal: &Matrix6xX<f64>,
+) -> Matrix6xX<f64> {
     let mut out = Matrix6xX::zeros(proximal.ncols() + distal.ncols());
     out.columns_mut(0, proximal.ncols()).copy_from(proximal);
     let ad = base_from_m.adjoint();
-    out.columns_mut(proximal.ncols(), distal.ncols()).copy_from(&(ad * distal));
+    out.columns_mut(proximal.ncols(), distal.ncols())
+        .copy_from(&(ad * distal));
     out
 }

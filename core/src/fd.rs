@@ -69,7 +69,11 @@ pub struct FdMismatch {
 }
 
 /// The central-difference Jacobian `∂f/∂x` of a vector function at `x`.
-pub fn numerical_jacobian(mut f: impl FnMut(&[f64]) -> DVector<f64>, x: &[f64], step: f64) -> DMatrix<f64> {
+pub fn numerical_jacobian(
+    mut f: impl FnMut(&[f64]) -> DVector<f64>,
+    x: &[f64],
+    step: f64,
+) -> DMatrix<f64> {
     let mut xp = x.to_vec();
     let mut cols = Vec::with_capacity(x.len());
     for i in 0..x.len() {
@@ -87,7 +91,11 @@ pub fn numerical_jacobian(mut f: impl FnMut(&[f64]) -> DVector<f64>, x: &[f64], 
 }
 
 /// The central-difference derivative of a scalar or vector function of time.
-pub fn numerical_time_derivative(mut f: impl FnMut(f64) -> DVector<f64>, t: f64, step: f64) -> DVector<f64> {
+pub fn numerical_time_derivative(
+    mut f: impl FnMut(f64) -> DVector<f64>,
+    t: f64,
+    step: f64,
+) -> DVector<f64> {
     (f(t + step) - f(t - step)) / (2.0 * step)
 }
 
@@ -109,8 +117,12 @@ pub fn numerical_twist_jacobian(
         let gm = f(&xp);
         xp[i] = x[i];
         let col = match kind {
-            JacobianKind::Spatial => (((gp * g0.inverse()).log()) - ((gm * g0.inverse()).log())) / (2.0 * step),
-            JacobianKind::Body => ((g0.inverse() * gp).log() - (g0.inverse() * gm).log()) / (2.0 * step),
+            JacobianKind::Spatial => {
+                (((gp * g0.inverse()).log()) - ((gm * g0.inverse()).log())) / (2.0 * step)
+            }
+            JacobianKind::Body => {
+                ((g0.inverse() * gp).log() - (g0.inverse() * gm).log()) / (2.0 * step)
+            }
             JacobianKind::OriginAligned => {
                 let v = (gp.translation - gm.translation) / (2.0 * step);
                 let w = (rotation_log(&(gp.rotation * g0.rotation.inverse()))
@@ -126,7 +138,11 @@ pub fn numerical_twist_jacobian(
 
 /// Compares an analytic matrix with a numerical one entry by entry; returns
 /// the largest scaled error, or the worst entry if it exceeds the tolerance.
-pub fn compare(analytic: &DMatrix<f64>, numeric: &DMatrix<f64>, tolerance: f64) -> Result<f64, FdError> {
+pub fn compare(
+    analytic: &DMatrix<f64>,
+    numeric: &DMatrix<f64>,
+    tolerance: f64,
+) -> Result<f64, FdError> {
     if analytic.shape() != numeric.shape() {
         return Err(FdError::Shape {
             analytic: analytic.shape(),
@@ -138,8 +154,8 @@ pub fn compare(analytic: &DMatrix<f64>, numeric: &DMatrix<f64>, tolerance: f64) 
         for c in 0..analytic.ncols() {
             let (a, n) = (analytic[(r, c)], numeric[(r, c)]);
             let e = (a - n).abs() / (1.0 + n.abs());
-            // NaN compares false: count it as the worst possible error.
-            if !(e <= worst.0) {
+            // NaN counts as the worst possible error.
+            if e.is_nan() || e > worst.0 {
                 worst = (if e.is_nan() { f64::INFINITY } else { e }, r, c);
             }
         }
@@ -182,15 +198,27 @@ pub fn check_frame_jacobians(
     };
     let x0: Vec<f64> = group.gather(q).iter().copied().collect();
     let mut worst: f64 = 0.0;
-    for kind in [JacobianKind::OriginAligned, JacobianKind::Spatial, JacobianKind::Body] {
+    for kind in [
+        JacobianKind::OriginAligned,
+        JacobianKind::Spatial,
+        JacobianKind::Body,
+    ] {
         let analytic = state.jacobian(frame, reference, kind, group);
         let numeric = numerical_twist_jacobian(
-            |x| at(x).map(|s| s.relative_pose(reference, frame)).unwrap_or(Pose::identity()),
+            |x| {
+                at(x)
+                    .map(|s| s.relative_pose(reference, frame))
+                    .unwrap_or(Pose::identity())
+            },
             &x0,
             settings.step,
             kind,
         );
-        worst = worst.max(compare(&to_dmatrix(&analytic), &numeric, settings.tolerance)?);
+        worst = worst.max(compare(
+            &to_dmatrix(&analytic),
+            &numeric,
+            settings.tolerance,
+        )?);
         let derivatives = state.jacobian_derivatives(frame, reference, kind, group);
         for (k, dk) in derivatives.iter().enumerate() {
             let numeric = numerical_jacobian(
@@ -223,7 +251,8 @@ mod tests {
     fn the_checker_accepts_a_right_gradient_and_rejects_a_wrong_one() {
         let f = |x: &[f64]| DVector::from_vec(vec![x[0].sin() * x[1], x[1] * x[1]]);
         let x = [0.4_f64, -1.3];
-        let right = DMatrix::from_row_slice(2, 2, &[x[0].cos() * x[1], x[0].sin(), 0.0, 2.0 * x[1]]);
+        let right =
+            DMatrix::from_row_slice(2, 2, &[x[0].cos() * x[1], x[0].sin(), 0.0, 2.0 * x[1]]);
         let numeric = numerical_jacobian(f, &x, 1e-6);
         assert!(compare(&right, &numeric, 1e-8).is_ok());
         let mut wrong = right.clone();
@@ -232,7 +261,10 @@ mod tests {
             Err(FdError::Mismatch(m)) => assert_eq!((m.row, m.col), (1, 1)),
             other => panic!("expected a mismatch, got {other:?}"),
         }
-        assert!(matches!(compare(&right, &DMatrix::zeros(2, 3), 1.0), Err(FdError::Shape { .. })));
+        assert!(matches!(
+            compare(&right, &DMatrix::zeros(2, 3), 1.0),
+            Err(FdError::Shape { .. })
+        ));
     }
 
     #[test]

@@ -24,12 +24,16 @@ pub enum JacobianKind {
 impl JacobianKind {
     /// Converts in place a Jacobian holding world-axes origin velocities
     /// (relative to `reference`) into this kind.
-    pub(crate) fn from_world_origin_aligned(
+    pub(crate) fn convert_world_origin_aligned(
         self,
         jac: &mut Matrix6xX<f64>,
         world_from_ref: &Pose,
         ref_from_frame: &Pose,
     ) {
+        let is_world = world_from_ref.rotation == nalgebra::Rotation3::identity();
+        if is_world && self == JacobianKind::OriginAligned {
+            return;
+        }
         let rt = world_from_ref.rotation.inverse().into_inner();
         let p = ref_from_frame.translation;
         let rf_t = ref_from_frame.rotation.inverse().into_inner();
@@ -75,7 +79,11 @@ pub struct JointGroup {
 
 impl JointGroup {
     /// The group of the joints `joint_names`, columns in that order.
-    pub fn new(tree: &KinematicTree, name: &str, joint_names: &[&str]) -> Result<Self, KinematicsError> {
+    pub fn new(
+        tree: &KinematicTree,
+        name: &str,
+        joint_names: &[&str],
+    ) -> Result<Self, KinematicsError> {
         let variables = joint_names
             .iter()
             .map(|n| tree.variable(n))
@@ -94,7 +102,11 @@ impl JointGroup {
     }
 
     /// The group of variable indices `variables` (columns in that order).
-    pub fn from_variables(tree: &KinematicTree, name: &str, variables: Vec<usize>) -> Result<Self, KinematicsError> {
+    pub fn from_variables(
+        tree: &KinematicTree,
+        name: &str,
+        variables: Vec<usize>,
+    ) -> Result<Self, KinematicsError> {
         let mut column_of = vec![None; tree.dof()];
         for (col, &v) in variables.iter().enumerate() {
             if v >= tree.dof() {
@@ -105,7 +117,9 @@ impl JointGroup {
                 });
             }
             if column_of[v].replace(col).is_some() {
-                return Err(KinematicsError::DuplicateName(tree.variable_names()[v].to_string()));
+                return Err(KinematicsError::DuplicateName(
+                    tree.variable_names()[v].to_string(),
+                ));
             }
         }
         Ok(Self {
@@ -257,7 +271,9 @@ impl Manipulability {
             value: 0.0,
             gradient: DVector::zeros(n),
         };
-        let Some(chol) = mu.clone().cholesky() else { return zero() };
+        let Some(chol) = mu.clone().cholesky() else {
+            return zero();
+        };
         let det = chol.determinant();
         if !(det.is_finite() && det > 0.0) {
             return zero();
@@ -267,15 +283,23 @@ impl Manipulability {
         let w = chol.solve(jac);
         let gradient = DVector::from_iterator(
             n,
-            derivatives.iter().map(|dk| value * w.component_mul(dk).sum()),
+            derivatives
+                .iter()
+                .map(|dk| value * w.component_mul(dk).sum()),
         );
         Self { value, gradient }
     }
 
     /// (9) over selected rows of a 6-row Jacobian and its derivatives
     /// (e.g. rows `0..3` for the translational manipulability).
-    pub fn of_rows(jac: &Matrix6xX<f64>, derivatives: &[Matrix6xX<f64>], rows: std::ops::Range<usize>) -> Self {
-        let pick = |m: &Matrix6xX<f64>| DMatrix::from_fn(rows.len(), m.ncols(), |r, c| m[(rows.start + r, c)]);
+    pub fn of_rows(
+        jac: &Matrix6xX<f64>,
+        derivatives: &[Matrix6xX<f64>],
+        rows: std::ops::Range<usize>,
+    ) -> Self {
+        let pick = |m: &Matrix6xX<f64>| {
+            DMatrix::from_fn(rows.len(), m.ncols(), |r, c| m[(rows.start + r, c)])
+        };
         let d: Vec<DMatrix<f64>> = derivatives.iter().map(pick).collect();
         Self::new(&pick(jac), &d)
     }

@@ -146,14 +146,8 @@ impl Pose {
 
 impl Mul for Pose {
     type Output = Pose;
+    /// Composition `g₁g₂ = (R₁t₂ + t₁, R₁R₂)`.
     fn mul(self, rhs: Pose) -> Pose {
-        &self * &rhs
-    }
-}
-
-impl Mul<&Pose> for &Pose {
-    type Output = Pose;
-    fn mul(self, rhs: &Pose) -> Pose {
         Pose::new(
             self.rotation * rhs.rotation,
             self.rotation * rhs.translation + self.translation,
@@ -183,7 +177,14 @@ pub fn hat(twist: &Twist) -> nalgebra::Matrix4<f64> {
 
 /// The inverse of [`hat`]: reads `[v; ω]` back from a 4×4 twist matrix.
 pub fn vee(m: &nalgebra::Matrix4<f64>) -> Twist {
-    Vector6::new(m[(0, 3)], m[(1, 3)], m[(2, 3)], m[(2, 1)], m[(0, 2)], m[(1, 0)])
+    Vector6::new(
+        m[(0, 3)],
+        m[(1, 3)],
+        m[(2, 3)],
+        m[(2, 1)],
+        m[(0, 2)],
+        m[(1, 0)],
+    )
 }
 
 /// The Lie bracket of twists `[ξ₁, ξ₂] = (ξ̂₁ξ̂₂ − ξ̂₂ξ̂₁)^∨ = [ω₁×v₂ − ω₂×v₁; ω₁×ω₂]`
@@ -210,13 +211,21 @@ pub fn ad(twist: &Twist) -> Matrix6<f64> {
 /// The rotation vector `θk` of `R` with `θ ∈ [0, π]`, accurate near 0 and near π.
 pub fn rotation_log(r: &Rotation3<f64>) -> Vector3<f64> {
     let m = r.matrix();
-    let asym = Vector3::new(m[(2, 1)] - m[(1, 2)], m[(0, 2)] - m[(2, 0)], m[(1, 0)] - m[(0, 1)]);
+    let asym = Vector3::new(
+        m[(2, 1)] - m[(1, 2)],
+        m[(0, 2)] - m[(2, 0)],
+        m[(1, 0)] - m[(0, 1)],
+    );
     // asym = 2 sin θ · k and trace = 1 + 2 cos θ: atan2 is accurate at every angle.
     let sin = asym.norm() / 2.0;
     let cos = (m.trace() - 1.0) / 2.0;
     let theta = sin.atan2(cos);
     if cos >= 0.0 || sin > HALF_TURN_TOLERANCE {
-        let scale = if sin < 1e-12 { 0.5 } else { theta / (2.0 * sin) };
+        let scale = if sin < 1e-12 {
+            0.5
+        } else {
+            theta / (2.0 * sin)
+        };
         return asym * scale;
     }
     // Near π: sym(R) − cos θ·I = (1 − cos θ) k kᵀ; take its largest column.
@@ -240,10 +249,16 @@ pub fn rotation_log(r: &Rotation3<f64>) -> Vector3<f64> {
 fn left_jacobian_so3(w: &Vector3<f64>, theta: f64) -> Matrix3<f64> {
     let s = skew(w);
     let (a, b) = if theta < 1e-5 {
-        (0.5 - theta * theta / 24.0, 1.0 / 6.0 - theta * theta / 120.0)
+        (
+            0.5 - theta * theta / 24.0,
+            1.0 / 6.0 - theta * theta / 120.0,
+        )
     } else {
         let t2 = theta * theta;
-        ((1.0 - theta.cos()) / t2, (theta - theta.sin()) / (t2 * theta))
+        (
+            (1.0 - theta.cos()) / t2,
+            (theta - theta.sin()) / (t2 * theta),
+        )
     };
     Matrix3::identity() + s * a + s * s * b
 }

@@ -64,10 +64,24 @@ impl KinematicState {
         for (ji, joint) in self.tree.joints().iter().enumerate() {
             let value = match joint.motion {
                 Motion::Fixed => 0.0,
-                Motion::Variable { index, scale, offset } => scale * q[index] + offset,
+                Motion::Variable {
+                    index,
+                    scale,
+                    offset,
+                } => scale * q[index] + offset,
             };
             let parent = self.world_from_link[joint.parent.0];
-            let pose = &parent * &joint.parent_from_child(value);
+            let pose = if joint.spec.kind == JointKind::Fixed
+                && joint.spec.origin.rotation == nalgebra::Rotation3::identity()
+            {
+                // Most fixed joints are pure offsets: skip the rotation product.
+                Pose::new(
+                    parent.rotation,
+                    parent.transform_point(&joint.spec.origin.translation),
+                )
+            } else {
+                parent * joint.parent_from_child(value)
+            };
             self.axis_world[ji] = pose.rotation * joint.spec.axis;
             self.world_from_link[joint.child.0] = pose;
         }
@@ -91,27 +105,32 @@ impl KinematicState {
 
     /// The pose of `frame` in `reference`: `reference_from_frame`.
     pub fn relative_pose(&self, reference: LinkId, frame: LinkId) -> Pose {
-        &self.world_from_link[reference.0].inverse() * &self.world_from_link[frame.0]
+        self.world_from_link[reference.0].inverse() * self.world_from_link[frame.0]
     }
 
     /// The moving joints between `reference` and `frame`, ordered from the
     /// reference outward, with the sign of their motion (−1 on the reference's
     /// side of the common ancestor). Allocation-free iteration.
-    pub(crate) fn path(&self, reference: LinkId, frame: LinkId) -> impl Iterator<Item = PathJoint> + '_ {
+    pub(crate) fn path(
+        &self,
+        reference: LinkId,
+        frame: LinkId,
+    ) -> impl Iterator<Item = PathJoint> + '_ {
         let links = self.tree.links();
         let sf = &links[frame.0].support;
         let sr = &links[reference.0].support;
         let common = sf.iter().zip(sr.iter()).take_while(|(a, b)| a == b).count();
         let up = sr[common..].iter().rev().map(|&j| (j, -1.0));
         let down = sf[common..].iter().map(|&j| (j, 1.0));
-        up.chain(down).filter_map(move |(ji, sign)| match self.tree.joints()[ji].motion {
-            Motion::Variable { index, scale, .. } => Some(PathJoint {
-                joint: ji,
-                variable: index,
-                scale: sign * scale,
-            }),
-            Motion::Fixed => None,
-        })
+        up.chain(down)
+            .filter_map(move |(ji, sign)| match self.tree.joints()[ji].motion {
+                Motion::Variable { index, scale, .. } => Some(PathJoint {
+                    joint: ji,
+                    variable: index,
+                    scale: sign * scale,
+                }),
+                Motion::Fixed => None,
+            })
     }
 
     /// The world-axes twist of unit motion of joint `ji` about the world
@@ -152,7 +171,7 @@ impl KinematicState {
         }
         let world_from_ref = self.world_from_link[reference.0];
         let ref_from_frame = self.relative_pose(reference, frame);
-        kind.from_world_origin_aligned(out, &world_from_ref, &ref_from_frame);
+        kind.convert_world_origin_aligned(out, &world_from_ref, &ref_from_frame);
         Ok(())
     }
 
@@ -198,7 +217,12 @@ impl KinematicState {
             })
             .collect();
         let ref_from_frame = self.relative_pose(reference, frame);
-        crate::jacobian::derivatives_from_spatial_columns(&columns, group.len(), kind, &ref_from_frame)
+        crate::jacobian::derivatives_from_spatial_columns(
+            &columns,
+            group.len(),
+            kind,
+            &ref_from_frame,
+        )
     }
 }
 
@@ -210,8 +234,18 @@ mod tests {
 
     /// Two revolute joints about z, 1 m apart along x: a planar 2R arm.
     fn planar_2r() -> Arc<KinematicTree> {
-        let links: Vec<String> = ["base", "l1", "tip"].iter().map(|s| s.to_string()).collect();
-        let j1 = JointSpec::new("j1", JointKind::Revolute, "base", "l1", Pose::identity(), Vector3::z());
+        let links: Vec<String> = ["base", "l1", "tip"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        let j1 = JointSpec::new(
+            "j1",
+            JointKind::Revolute,
+            "base",
+            "l1",
+            Pose::identity(),
+            Vector3::z(),
+        );
         let j2 = JointSpec::new(
             "j2",
             JointKind::Revolute,
@@ -244,8 +278,14 @@ mod tests {
     fn update_rejects_nan_and_wrong_length_without_changing_the_state() {
         let tree = planar_2r();
         let mut s = KinematicState::new(tree, &[0.1, 0.2]).unwrap();
-        assert!(matches!(s.update(&[f64::NAN, 0.0]), Err(KinematicsError::NonFinite(_))));
-        assert!(matches!(s.update(&[0.0]), Err(KinematicsError::DimensionMismatch { .. })));
+        assert!(matches!(
+            s.update(&[f64::NAN, 0.0]),
+            Err(KinematicsError::NonFinite(_))
+        ));
+        assert!(matches!(
+            s.update(&[0.0]),
+            Err(KinematicsError::DimensionMismatch { .. })
+        ));
         assert_eq!(s.q().as_slice(), &[0.1, 0.2]);
     }
 }

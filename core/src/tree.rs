@@ -77,7 +77,13 @@ impl JointLimits {
             joint: joint.to_string(),
             reason,
         };
-        let values = [self.lower, self.upper, self.soft_lower, self.soft_upper, self.velocity];
+        let values = [
+            self.lower,
+            self.upper,
+            self.soft_lower,
+            self.soft_upper,
+            self.velocity,
+        ];
         if values.iter().any(|v| v.is_nan()) {
             return Err(bad("a limit is NaN".into()));
         }
@@ -194,10 +200,12 @@ impl Joint {
         let s = &self.spec;
         match s.kind {
             JointKind::Fixed => s.origin,
-            JointKind::Revolute | JointKind::Continuous => Pose::new(
-                s.origin.rotation * Rotation3::from_scaled_axis(s.axis * value),
-                s.origin.translation,
-            ),
+            JointKind::Revolute | JointKind::Continuous => {
+                // The axis is unit length once the tree is built.
+                let motion =
+                    Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(s.axis), value);
+                Pose::new(s.origin.rotation * motion, s.origin.translation)
+            }
             JointKind::Prismatic => Pose::new(
                 s.origin.rotation,
                 s.origin.translation + s.origin.rotation * (s.axis * value),
@@ -248,11 +256,14 @@ impl KinematicTree {
                 return Err(KinematicsError::DuplicateName(spec.name));
             }
             let find = |name: &str, role| {
-                link_index.get(name).copied().ok_or_else(|| KinematicsError::MissingLink {
-                    joint: spec.name.clone(),
-                    role,
-                    link: name.to_string(),
-                })
+                link_index
+                    .get(name)
+                    .copied()
+                    .ok_or_else(|| KinematicsError::MissingLink {
+                        joint: spec.name.clone(),
+                        role,
+                        link: name.to_string(),
+                    })
             };
             let parent = find(&spec.parent, "parent")?;
             let child = find(&spec.child, "child")?;
@@ -269,7 +280,10 @@ impl KinematicTree {
             if o.translation.iter().any(|v| !v.is_finite())
                 || o.rotation.matrix().iter().any(|v| !v.is_finite())
             {
-                return Err(KinematicsError::NonFinite(format!("origin of joint `{}`", spec.name)));
+                return Err(KinematicsError::NonFinite(format!(
+                    "origin of joint `{}`",
+                    spec.name
+                )));
             }
             if spec.kind.is_movable() {
                 let n = spec.axis.norm();
@@ -287,10 +301,16 @@ impl KinematicTree {
             spec.limits.validate(&spec.name)?;
             resolved.push((spec, parent, child));
         }
-        let roots: Vec<usize> = (0..links.len()).filter(|&l| parent_of[l].is_none()).collect();
+        let roots: Vec<usize> = (0..links.len())
+            .filter(|&l| parent_of[l].is_none())
+            .collect();
         let root = match roots.as_slice() {
             [r] => *r,
-            [] => return Err(KinematicsError::NotATree("there is no root link (a cycle)".into())),
+            [] => {
+                return Err(KinematicsError::NotATree(
+                    "there is no root link (a cycle)".into(),
+                ))
+            }
             many => {
                 let names: Vec<&str> = many.iter().take(5).map(|&l| links[l].as_str()).collect();
                 return Err(KinematicsError::NotATree(format!(
@@ -340,7 +360,8 @@ impl KinematicTree {
             new_link[resolved[ji].2] = link_order.len();
             link_order.push(resolved[ji].2);
         }
-        let mut specs: Vec<Option<(JointSpec, usize, usize)>> = resolved.into_iter().map(Some).collect();
+        let mut specs: Vec<Option<(JointSpec, usize, usize)>> =
+            resolved.into_iter().map(Some).collect();
         let mut joints = Vec::with_capacity(order.len());
         for &ji in &order {
             if let Some((spec, parent, child)) = specs[ji].take() {
@@ -388,7 +409,9 @@ impl KinematicTree {
             };
         }
         for ji in 0..self.joints.len() {
-            let Some(m) = self.joints[ji].spec.mimic.clone() else { continue };
+            let Some(m) = self.joints[ji].spec.mimic.clone() else {
+                continue;
+            };
             if !self.joints[ji].spec.kind.is_movable() {
                 continue;
             }
@@ -454,7 +477,10 @@ impl KinematicTree {
 
     /// Variable names, in `q` (and Jacobian column) order.
     pub fn variable_names(&self) -> Vec<&str> {
-        self.variables.iter().map(|&j| self.joints[j].spec.name.as_str()).collect()
+        self.variables
+            .iter()
+            .map(|&j| self.joints[j].spec.name.as_str())
+            .collect()
     }
 
     /// The link named `name`; the error lists the closest names on a typo.
@@ -490,7 +516,9 @@ impl KinematicTree {
     /// mimic it are locked at `multiplier · value + offset`.
     pub fn lock_joint(mut self, name: &str, value: f64) -> Result<Self, KinematicsError> {
         if !value.is_finite() {
-            return Err(KinematicsError::NonFinite(format!("lock value of `{name}`")));
+            return Err(KinematicsError::NonFinite(format!(
+                "lock value of `{name}`"
+            )));
         }
         let ji = self.variable(name).map(|v| self.variables[v])?;
         let mut locks = vec![(ji, value)];
@@ -517,12 +545,34 @@ impl KinematicTree {
     /// root's pose in the world is `Trans(x, y, 0)·Rz(yaw)`.
     pub fn with_mobile_base(self) -> Result<Self, KinematicsError> {
         let root = self.links[0].name.clone();
-        let mut links = vec!["world".to_string(), "base_x_link".into(), "base_y_link".into()];
+        let mut links = vec![
+            "world".to_string(),
+            "base_x_link".into(),
+            "base_y_link".into(),
+        ];
         links.extend(self.links.iter().map(|l| l.name.clone()));
         let base = [
-            ("base_x", JointKind::Prismatic, "world", "base_x_link", Vector3::x()),
-            ("base_y", JointKind::Prismatic, "base_x_link", "base_y_link", Vector3::y()),
-            ("base_yaw", JointKind::Continuous, "base_y_link", root.as_str(), Vector3::z()),
+            (
+                "base_x",
+                JointKind::Prismatic,
+                "world",
+                "base_x_link",
+                Vector3::x(),
+            ),
+            (
+                "base_y",
+                JointKind::Prismatic,
+                "base_x_link",
+                "base_y_link",
+                Vector3::y(),
+            ),
+            (
+                "base_yaw",
+                JointKind::Continuous,
+                "base_y_link",
+                root.as_str(),
+                Vector3::z(),
+            ),
         ];
         let mut joints: Vec<JointSpec> = base
             .into_iter()
@@ -542,14 +592,25 @@ mod tests {
     }
 
     fn rev(name: &str, parent: &str, child: &str) -> JointSpec {
-        JointSpec::new(name, JointKind::Revolute, parent, child, Pose::identity(), Vector3::z())
+        JointSpec::new(
+            name,
+            JointKind::Revolute,
+            parent,
+            child,
+            Pose::identity(),
+            Vector3::z(),
+        )
     }
 
     #[test]
     fn variables_are_numbered_depth_first() {
         let t = KinematicTree::new(
             &names(&["a", "b", "c", "d"]),
-            vec![rev("j2", "a", "c"), rev("j1", "a", "b"), rev("j3", "b", "d")],
+            vec![
+                rev("j2", "a", "c"),
+                rev("j1", "a", "b"),
+                rev("j3", "b", "d"),
+            ],
         )
         .unwrap();
         assert_eq!(t.variable_names(), vec!["j2", "j1", "j3"]);
@@ -559,34 +620,64 @@ mod tests {
     #[test]
     fn structural_errors_name_the_element() {
         let err = |links: &[&str], joints| KinematicTree::new(&names(links), joints).unwrap_err();
-        assert!(matches!(err(&["a", "b"], vec![rev("j", "a", "x")]), KinematicsError::MissingLink { .. }));
         assert!(matches!(
-            err(&["a", "b", "c"], vec![rev("j1", "a", "b"), rev("j2", "c", "b")]),
+            err(&["a", "b"], vec![rev("j", "a", "x")]),
+            KinematicsError::MissingLink { .. }
+        ));
+        assert!(matches!(
+            err(
+                &["a", "b", "c"],
+                vec![rev("j1", "a", "b"), rev("j2", "c", "b")]
+            ),
             KinematicsError::MultipleParents { .. }
         ));
         assert!(matches!(
-            err(&["a", "b", "c"], vec![rev("j1", "a", "b"), rev("j2", "b", "c"), rev("j3", "c", "b")]),
+            err(
+                &["a", "b", "c"],
+                vec![
+                    rev("j1", "a", "b"),
+                    rev("j2", "b", "c"),
+                    rev("j3", "c", "b")
+                ]
+            ),
             KinematicsError::MultipleParents { .. }
         ));
         assert!(matches!(
             err(&["a", "b"], vec![rev("j1", "a", "b"), rev("j2", "b", "a")]),
             KinematicsError::NotATree(_)
         ));
-        assert!(matches!(err(&["a", "b", "c"], vec![rev("j1", "a", "b")]), KinematicsError::NotATree(_)));
+        assert!(matches!(
+            err(&["a", "b", "c"], vec![rev("j1", "a", "b")]),
+            KinematicsError::NotATree(_)
+        ));
         let mut zero = rev("j", "a", "b");
         zero.axis = Vector3::zeros();
-        assert_eq!(err(&["a", "b"], vec![zero]), KinematicsError::ZeroAxis("j".into()));
+        assert_eq!(
+            err(&["a", "b"], vec![zero]),
+            KinematicsError::ZeroAxis("j".into())
+        );
         let bad = rev("j", "a", "b").with_limits(JointLimits::new(1.0, -1.0, 1.0));
-        assert!(matches!(err(&["a", "b"], vec![bad]), KinematicsError::InvalidLimits { .. }));
-        assert!(matches!(err(&["a", "a"], vec![]), KinematicsError::DuplicateName(_)));
+        assert!(matches!(
+            err(&["a", "b"], vec![bad]),
+            KinematicsError::InvalidLimits { .. }
+        ));
+        assert!(matches!(
+            err(&["a", "a"], vec![]),
+            KinematicsError::DuplicateName(_)
+        ));
     }
 
     #[test]
     fn a_typo_suggests_the_closest_frame() {
-        let t = KinematicTree::new(&names(&["base", "l_gripper_tool_frame"]), vec![rev("j", "base", "l_gripper_tool_frame")])
-            .unwrap();
+        let t = KinematicTree::new(
+            &names(&["base", "l_gripper_tool_frame"]),
+            vec![rev("j", "base", "l_gripper_tool_frame")],
+        )
+        .unwrap();
         match t.link("l_griper_tool_frame") {
-            Err(KinematicsError::FrameNotFound { closest, .. }) => assert_eq!(closest[0], "l_gripper_tool_frame"),
+            Err(KinematicsError::FrameNotFound { closest, .. }) => {
+                assert_eq!(closest[0], "l_gripper_tool_frame")
+            }
             other => panic!("expected FrameNotFound, got {other:?}"),
         }
     }
@@ -594,10 +685,16 @@ mod tests {
     #[test]
     fn locking_removes_the_variable_and_its_mimics() {
         let mut m = rev("m", "a", "c");
-        m.mimic = Some(MimicSpec { joint: "j".into(), multiplier: 2.0, offset: 0.1 });
+        m.mimic = Some(MimicSpec {
+            joint: "j".into(),
+            multiplier: 2.0,
+            offset: 0.1,
+        });
         let t = KinematicTree::new(&names(&["a", "b", "c"]), vec![rev("j", "a", "b"), m]).unwrap();
         assert_eq!(t.dof(), 1);
-        assert!(matches!(t.joints()[1].motion, Motion::Variable { index: 0, scale, .. } if scale == 2.0));
+        assert!(
+            matches!(t.joints()[1].motion, Motion::Variable { index: 0, scale, .. } if scale == 2.0)
+        );
         let locked = t.lock_joint("j", 0.5).unwrap();
         assert_eq!(locked.dof(), 0);
         let angle = crate::spatial::rotation_log(&locked.joints()[1].spec.origin.rotation).z;

@@ -51,13 +51,23 @@ impl VirtualChain {
             }
             j.axis /= n;
         }
-        Ok(Self { name: name.to_string(), joints })
+        Ok(Self {
+            name: name.to_string(),
+            joints,
+        })
     }
 
     /// The 6-DOF chain of Sec. V-A: prismatic along x, y, z, then a spherical
     /// joint as revolutes about z, y, x, so `g_tv = Trans(χ₁..₃)·Rz(χ₄)Ry(χ₅)Rx(χ₆)`.
     pub fn prismatic_spherical(name: &str) -> Self {
-        let axes = [Vector3::x(), Vector3::y(), Vector3::z(), Vector3::z(), Vector3::y(), Vector3::x()];
+        let axes = [
+            Vector3::x(),
+            Vector3::y(),
+            Vector3::z(),
+            Vector3::z(),
+            Vector3::y(),
+            Vector3::x(),
+        ];
         let names = ["x", "y", "z", "yaw", "pitch", "roll"];
         let joints = axes
             .iter()
@@ -65,12 +75,19 @@ impl VirtualChain {
             .enumerate()
             .map(|(i, (a, n))| VirtualJoint {
                 name: n.to_string(),
-                kind: if i < 3 { VirtualJointKind::Prismatic } else { VirtualJointKind::Revolute },
+                kind: if i < 3 {
+                    VirtualJointKind::Prismatic
+                } else {
+                    VirtualJointKind::Revolute
+                },
                 axis: *a,
                 limits: JointLimits::unlimited(),
             })
             .collect();
-        Self { name: name.to_string(), joints }
+        Self {
+            name: name.to_string(),
+            joints,
+        }
     }
 
     /// The chain's name.
@@ -102,7 +119,10 @@ impl VirtualChain {
             });
         }
         if chi.iter().any(|v| !v.is_finite()) {
-            return Err(KinematicsError::NonFinite(format!("state of virtual chain `{}`", self.name)));
+            return Err(KinematicsError::NonFinite(format!(
+                "state of virtual chain `{}`",
+                self.name
+            )));
         }
         Ok(())
     }
@@ -135,7 +155,11 @@ impl VirtualChain {
 
     /// The Jacobian `J_tv` of the end frame in the attach frame, of `kind`
     /// (the spatial one is the paper's `J_tv^t`).
-    pub fn jacobian(&self, chi: &[f64], kind: JacobianKind) -> Result<Matrix6xX<f64>, KinematicsError> {
+    pub fn jacobian(
+        &self,
+        chi: &[f64],
+        kind: JacobianKind,
+    ) -> Result<Matrix6xX<f64>, KinematicsError> {
         self.check(chi)?;
         let (cols, g) = self.spatial_columns(chi);
         let mut j = Matrix6xX::from_columns(&cols);
@@ -144,11 +168,24 @@ impl VirtualChain {
     }
 
     /// The closed-form derivatives `∂J_tv/∂χ_k` (Appendix II) of `kind`.
-    pub fn jacobian_derivatives(&self, chi: &[f64], kind: JacobianKind) -> Result<Vec<Matrix6xX<f64>>, KinematicsError> {
+    pub fn jacobian_derivatives(
+        &self,
+        chi: &[f64],
+        kind: JacobianKind,
+    ) -> Result<Vec<Matrix6xX<f64>>, KinematicsError> {
         self.check(chi)?;
         let (cols, g) = self.spatial_columns(chi);
-        let indexed: Vec<(Twist, Option<usize>)> = cols.into_iter().enumerate().map(|(k, c)| (c, Some(k))).collect();
-        Ok(derivatives_from_spatial_columns(&indexed, self.dof(), kind, &g))
+        let indexed: Vec<(Twist, Option<usize>)> = cols
+            .into_iter()
+            .enumerate()
+            .map(|(k, c)| (c, Some(k)))
+            .collect();
+        Ok(derivatives_from_spatial_columns(
+            &indexed,
+            self.dof(),
+            kind,
+            &g,
+        ))
     }
 
     fn is_prismatic_spherical(&self) -> bool {
@@ -161,13 +198,21 @@ impl VirtualChain {
             (VirtualJointKind::Revolute, Vector3::x()),
         ];
         self.joints.len() == 6
-            && self.joints.iter().zip(layout).all(|(j, (k, a))| j.kind == k && (j.axis - a).norm() < 1e-12)
+            && self
+                .joints
+                .iter()
+                .zip(layout)
+                .all(|(j, (k, a))| j.kind == k && (j.axis - a).norm() < 1e-12)
     }
 
     /// Closed-form inverse kinematics of the prismatic-spherical chain: the
     /// `χ` with `g_tv(χ) = target`, angles unwrapped to the nearest of
     /// `previous` (if given) so `χ` stays continuous from tick to tick.
-    pub fn inverse(&self, target: &Pose, previous: Option<&[f64]>) -> Result<DVector<f64>, KinematicsError> {
+    pub fn inverse(
+        &self,
+        target: &Pose,
+        previous: Option<&[f64]>,
+    ) -> Result<DVector<f64>, KinematicsError> {
         if !self.is_prismatic_spherical() {
             return Err(KinematicsError::NoClosedFormInverse(self.name.clone()));
         }
@@ -215,7 +260,10 @@ pub struct ExtendedChain {
 impl ExtendedChain {
     /// The real chain `real` (ending at the VKC's attach frame) followed by `virtual_chain`.
     pub fn new(real: SerialChain, virtual_chain: VirtualChain) -> Self {
-        Self { real, virtual_chain }
+        Self {
+            real,
+            virtual_chain,
+        }
     }
 
     /// The real part.
@@ -235,7 +283,12 @@ impl ExtendedChain {
 
     /// The base-VKC Jacobian `C = [J_bt, Ad_{g_bt} J_tv^t]` (Sec. II-D), with
     /// columns `[q̇_s; χ̇]`, converted to `kind` in the base frame.
-    pub fn jacobian(&self, state: &KinematicState, chi: &[f64], kind: JacobianKind) -> Result<Matrix6xX<f64>, KinematicsError> {
+    pub fn jacobian(
+        &self,
+        state: &KinematicState,
+        chi: &[f64],
+        kind: JacobianKind,
+    ) -> Result<Matrix6xX<f64>, KinematicsError> {
         let j_bt = self.real.jacobian(state, JacobianKind::Spatial);
         let j_tv = self.virtual_chain.jacobian(chi, JacobianKind::Spatial)?;
         let g_bt = self.real.pose(state);

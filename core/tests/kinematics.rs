@@ -1,9 +1,13 @@
 //! Jacobians, their derivatives, manipulability, chains and virtual chains
 //! against finite differences and closed forms, on a branching test robot
 //! with rotated joint frames, a prismatic joint and a mimic joint.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail by panicking
 
 use nalgebra::{DMatrix, DVector, Rotation3, Vector3};
-use qpstack_core::fd::{check_frame_jacobians, compare, numerical_jacobian, numerical_twist_jacobian, to_dmatrix, FdSettings};
+use qpstack_core::fd::{
+    check_frame_jacobians, compare, numerical_jacobian, numerical_twist_jacobian, to_dmatrix,
+    FdSettings,
+};
 use qpstack_core::tree::MimicSpec;
 use qpstack_core::*;
 use rand::{Rng, SeedableRng};
@@ -18,27 +22,68 @@ fn branching_robot(rng: &mut ChaCha8Rng) -> Arc<KinematicTree> {
     let mut joints = Vec::new();
     let origin = |rng: &mut ChaCha8Rng| {
         Pose::from_xyz_rpy(
-            [rng.gen_range(-0.3..0.3), rng.gen_range(-0.3..0.3), rng.gen_range(0.0..0.4)],
-            [rng.gen_range(-1.5..1.5), rng.gen_range(-1.5..1.5), rng.gen_range(-1.5..1.5)],
+            [
+                rng.gen_range(-0.3..0.3),
+                rng.gen_range(-0.3..0.3),
+                rng.gen_range(0.0..0.4),
+            ],
+            [
+                rng.gen_range(-1.5..1.5),
+                rng.gen_range(-1.5..1.5),
+                rng.gen_range(-1.5..1.5),
+            ],
         )
     };
-    joints.push(JointSpec::new("lift", JointKind::Prismatic, "base", "trunk", origin(rng), Vector3::new(0.1, 0.2, 1.0)));
+    joints.push(JointSpec::new(
+        "lift",
+        JointKind::Prismatic,
+        "base",
+        "trunk",
+        origin(rng),
+        Vector3::new(0.1, 0.2, 1.0),
+    ));
     for side in ["a", "b"] {
         let mut parent = "trunk".to_string();
         for k in 0..4 {
             let child = format!("{side}{k}");
-            let axis = Vector3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0));
-            let kind = if k == 2 { JointKind::Continuous } else { JointKind::Revolute };
-            joints.push(JointSpec::new(&format!("{side}_j{k}"), kind, &parent, &child, origin(rng), axis));
+            let axis = Vector3::new(
+                rng.gen_range(-1.0..1.0),
+                rng.gen_range(-1.0..1.0),
+                rng.gen_range(-1.0..1.0),
+            );
+            let kind = if k == 2 {
+                JointKind::Continuous
+            } else {
+                JointKind::Revolute
+            };
+            joints.push(JointSpec::new(
+                &format!("{side}_j{k}"),
+                kind,
+                &parent,
+                &child,
+                origin(rng),
+                axis,
+            ));
             links.push(child.clone());
             parent = child;
         }
         let tool = format!("{side}_tool");
-        joints.push(JointSpec::new(&format!("{side}_tool_joint"), JointKind::Fixed, &parent, &tool, origin(rng), Vector3::x()));
+        joints.push(JointSpec::new(
+            &format!("{side}_tool_joint"),
+            JointKind::Fixed,
+            &parent,
+            &tool,
+            origin(rng),
+            Vector3::x(),
+        ));
         links.push(tool);
     }
     // b_j3 mimics a_j1.
-    joints[8].mimic = Some(MimicSpec { joint: "a_j1".into(), multiplier: -0.7, offset: 0.2 });
+    joints[8].mimic = Some(MimicSpec {
+        joint: "a_j1".into(),
+        multiplier: -0.7,
+        offset: 0.2,
+    });
     Arc::new(KinematicTree::new(&links, joints).expect("test robot is valid"))
 }
 
@@ -53,12 +98,28 @@ fn jacobians_and_their_derivatives_match_finite_differences() {
         let tree = branching_robot(&mut rng);
         let q = random_q(&mut rng, tree.dof());
         let all = JointGroup::all(&tree);
-        let reversed = JointGroup::from_variables(&tree, "reversed", (0..tree.dof()).rev().collect()).unwrap();
-        let pairs = [("a_tool", "base"), ("b_tool", "trunk"), ("a_tool", "b2"), ("b1", "a_tool")];
+        let reversed =
+            JointGroup::from_variables(&tree, "reversed", (0..tree.dof()).rev().collect()).unwrap();
+        let pairs = [
+            ("a_tool", "base"),
+            ("b_tool", "trunk"),
+            ("a_tool", "b2"),
+            ("b1", "a_tool"),
+        ];
         for (frame, reference) in pairs {
             let (f, r) = (tree.link(frame).unwrap(), tree.link(reference).unwrap());
             for group in [&all, &reversed] {
-                let err = check_frame_jacobians(&tree, &q, f, r, group, FdSettings { step: 1e-6, tolerance: 2e-7 });
+                let err = check_frame_jacobians(
+                    &tree,
+                    &q,
+                    f,
+                    r,
+                    group,
+                    FdSettings {
+                        step: 1e-6,
+                        tolerance: 2e-7,
+                    },
+                );
                 assert!(err.is_ok(), "seed {seed}, {frame} in {reference}: {err:?}");
             }
         }
@@ -117,7 +178,10 @@ fn manipulability_gradient_matches_finite_differences() {
 fn manipulability_of_a_known_jacobian() {
     // J = diag(2, 3) padded: √det(JJᵀ) = 6 and the gradient follows dJ.
     let j = DMatrix::from_row_slice(2, 2, &[2.0, 0.0, 0.0, 3.0]);
-    let d = vec![DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 0.0]), DMatrix::zeros(2, 2)];
+    let d = vec![
+        DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 0.0]),
+        DMatrix::zeros(2, 2),
+    ];
     let m = Manipulability::new(&j, &d);
     assert!((m.value - 6.0).abs() < 1e-12);
     // d/dε √det(diag(2+ε,3)²) = 3.
@@ -154,10 +218,15 @@ fn virtual_chain_jacobian_derivatives_and_inverse() {
         let mut chi: Vec<f64> = random_q(&mut rng, 6);
         chi[4] = rng.gen_range(-1.4..1.4); // away from the pitch singularity
         let x = chi.clone();
-        for kind in [JacobianKind::Spatial, JacobianKind::OriginAligned, JacobianKind::Body] {
+        for kind in [
+            JacobianKind::Spatial,
+            JacobianKind::OriginAligned,
+            JacobianKind::Body,
+        ] {
             let analytic = to_dmatrix(&vkc.jacobian(&chi, kind).unwrap());
             let numeric = numerical_twist_jacobian(|c| vkc.forward(c).unwrap(), &x, 1e-6, kind);
-            compare(&analytic, &numeric, 1e-7).unwrap_or_else(|e| panic!("seed {seed} {kind:?}: {e}"));
+            compare(&analytic, &numeric, 1e-7)
+                .unwrap_or_else(|e| panic!("seed {seed} {kind:?}: {e}"));
             let d = vkc.jacobian_derivatives(&chi, kind).unwrap();
             let numeric = numerical_jacobian(
                 |c| DVector::from_column_slice(vkc.jacobian(c, kind).unwrap().as_slice()),
@@ -166,13 +235,17 @@ fn virtual_chain_jacobian_derivatives_and_inverse() {
             );
             for (k, dk) in d.iter().enumerate() {
                 let n = DMatrix::from_column_slice(6, 6, numeric.column(k).as_slice());
-                compare(&to_dmatrix(dk), &n, 1e-7).unwrap_or_else(|e| panic!("seed {seed} d{k}: {e}"));
+                compare(&to_dmatrix(dk), &n, 1e-7)
+                    .unwrap_or_else(|e| panic!("seed {seed} d{k}: {e}"));
             }
         }
         // IK ∘ FK = id (angles continue from the previous χ).
         let g = vkc.forward(&chi).unwrap();
         let back = vkc.inverse(&g, Some(&chi)).unwrap();
-        assert!((back - DVector::from_vec(chi.clone())).amax() < 1e-9, "seed {seed}");
+        assert!(
+            (back - DVector::from_vec(chi.clone())).amax() < 1e-9,
+            "seed {seed}"
+        );
         // Reproduction note 6: (9) of J_tv is |cos χ_pitch|.
         let j = vkc.jacobian(&chi, JacobianKind::Spatial).unwrap();
         let m = Manipulability::new(&to_dmatrix(&j), &[]);
@@ -189,8 +262,14 @@ fn inverse_needs_the_closed_form_layout() {
         limits: JointLimits::unlimited(),
     };
     let vkc = VirtualChain::new("one", vec![j]).unwrap();
-    assert!(matches!(vkc.inverse(&Pose::identity(), None), Err(KinematicsError::NoClosedFormInverse(_))));
-    assert!(matches!(vkc.forward(&[f64::NAN]), Err(KinematicsError::NonFinite(_))));
+    assert!(matches!(
+        vkc.inverse(&Pose::identity(), None),
+        Err(KinematicsError::NoClosedFormInverse(_))
+    ));
+    assert!(matches!(
+        vkc.forward(&[f64::NAN]),
+        Err(KinematicsError::NonFinite(_))
+    ));
 }
 
 #[test]
@@ -236,7 +315,10 @@ fn virtual_end_effector_is_the_midpoint_with_the_half_rotation() {
     assert!((a.matrix() - b.matrix()).amax() < 1e-12);
     assert!((half.matrix() - a.matrix()).amax() < 1e-15);
     // Facing grippers (a relative half turn) stay continuous when tracked.
-    let facing = Pose::new(e1.rotation * Rotation3::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI), e2.translation);
+    let facing = Pose::new(
+        e1.rotation * Rotation3::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI),
+        e2.translation,
+    );
     let (_, h0) = virtual_end_effector(&e1, &facing, None);
     let (_, h1) = virtual_end_effector(&e1, &facing, Some(&h0));
     assert!((h0.matrix() - h1.matrix()).amax() < 1e-12);

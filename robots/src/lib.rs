@@ -1,7 +1,7 @@
 //! # qpstack-robots
 //!
 //! URDF loading into [`qpstack_core::KinematicTree`] ([`urdf`]) and the robot
-//! models shipped with qpstack ([`pr2`]), loadable by name ([`by_name`]).
+//! models shipped with qpstack ([`mod@pr2`]), loadable by name ([`by_name`]).
 #![deny(missing_docs)]
 
 pub mod pr2;

@@ -11,7 +11,9 @@
 //!   without soft limits (both 0) leaves the soft limits at the hard ones.
 
 use nalgebra::Vector3;
-use qpstack_core::{JointKind, JointLimits, JointSpec, KinematicTree, KinematicsError, MimicSpec, Pose};
+use qpstack_core::{
+    JointKind, JointLimits, JointSpec, KinematicTree, KinematicsError, MimicSpec, Pose,
+};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
@@ -81,7 +83,11 @@ pub fn load_urdf(path: &Path, options: &UrdfOptions) -> Result<KinematicTree, Ur
 }
 
 /// Parses URDF text; `origin` names it in error messages.
-pub fn parse_urdf(text: &str, origin: &str, options: &UrdfOptions) -> Result<KinematicTree, UrdfError> {
+pub fn parse_urdf(
+    text: &str,
+    origin: &str,
+    options: &UrdfOptions,
+) -> Result<KinematicTree, UrdfError> {
     let robot = urdf_rs::read_from_string(text).map_err(|e| UrdfError::Parse {
         origin: origin.to_string(),
         message: e.to_string(),

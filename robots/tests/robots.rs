@@ -1,6 +1,7 @@
 //! The URDF loader and the shipped PR2: structure, limits, errors, and every
 //! Jacobian kind and derivative against finite differences at seeded random
 //! configurations of the PR2 and of a second test robot.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail by panicking
 
 use qpstack_core::fd::{check_frame_jacobians, compare, numerical_jacobian, FdSettings};
 use qpstack_core::*;
@@ -11,10 +12,15 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 const SEEDS: u64 = 20;
-const FD: FdSettings = FdSettings { step: 1e-6, tolerance: 2e-7 };
+const FD: FdSettings = FdSettings {
+    step: 1e-6,
+    tolerance: 2e-7,
+};
 
 fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures")
+        .join(name)
 }
 
 /// A configuration inside the soft limits (continuous joints in ±π, base in ±2 m).
@@ -33,17 +39,33 @@ fn the_shipped_pr2_has_the_paper_variables_in_order() {
     let tree = pr2().unwrap();
     let names = tree.variable_names();
     assert_eq!(names.len(), 18);
-    assert_eq!(&names[..4], &["base_x", "base_y", "base_yaw", "torso_lift_joint"]);
+    assert_eq!(
+        &names[..4],
+        &["base_x", "base_y", "base_yaw", "torso_lift_joint"]
+    );
     assert_eq!(names[4], "l_shoulder_pan_joint");
     assert_eq!(names[17], "r_wrist_roll_joint");
     let torso = tree.variable_joint(3).spec.limits;
-    assert_eq!((torso.lower, torso.upper, torso.soft_lower, torso.soft_upper), (0.0, 0.33, 0.0115, 0.325));
-    let pan = tree.variable_joint(tree.variable("r_shoulder_pan_joint").unwrap()).spec.limits;
+    assert_eq!(
+        (torso.lower, torso.upper, torso.soft_lower, torso.soft_upper),
+        (0.0, 0.33, 0.0115, 0.325)
+    );
+    let pan = tree
+        .variable_joint(tree.variable("r_shoulder_pan_joint").unwrap())
+        .spec
+        .limits;
     assert_eq!(pan.soft_upper, 0.5646018366025517);
-    let roll = tree.variable_joint(tree.variable("l_forearm_roll_joint").unwrap()).spec.limits;
+    let roll = tree
+        .variable_joint(tree.variable("l_forearm_roll_joint").unwrap())
+        .spec
+        .limits;
     assert!(roll.lower.is_infinite() && roll.velocity == 3.5999999999999996);
     // The paper's 17-DOF model: torso held at 0.2 m.
-    let locked = pr2_with(&UrdfOptions { mobile_base: true, locked: vec![("torso_lift_joint".into(), 0.2)] }).unwrap();
+    let locked = pr2_with(&UrdfOptions {
+        mobile_base: true,
+        locked: vec![("torso_lift_joint".into(), 0.2)],
+    })
+    .unwrap();
     assert_eq!(locked.dof(), 17);
     let s = KinematicState::zero(Arc::new(locked));
     let t = s.world_from(s.tree().link(PR2_TORSO).unwrap()).translation;
@@ -56,10 +78,18 @@ fn pr2_jacobians_and_derivatives_match_finite_differences() {
     let arms: Vec<JointGroup> = ["l", "r"]
         .iter()
         .map(|s| {
-            let names: Vec<String> = ["shoulder_pan", "shoulder_lift", "upper_arm_roll", "elbow_flex", "forearm_roll", "wrist_flex", "wrist_roll"]
-                .iter()
-                .map(|j| format!("{s}_{j}_joint"))
-                .collect();
+            let names: Vec<String> = [
+                "shoulder_pan",
+                "shoulder_lift",
+                "upper_arm_roll",
+                "elbow_flex",
+                "forearm_roll",
+                "wrist_flex",
+                "wrist_roll",
+            ]
+            .iter()
+            .map(|j| format!("{s}_{j}_joint"))
+            .collect();
             let refs: Vec<&str> = names.iter().map(String::as_str).collect();
             JointGroup::new(&tree, s, &refs).unwrap()
         })
@@ -71,10 +101,21 @@ fn pr2_jacobians_and_derivatives_match_finite_differences() {
     for seed in 0..SEEDS {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let q = random_q(&tree, &mut rng);
-        let cases = [(l, world, &all), (r, world, &all), (l, torso, &arms[0]), (r, torso, &arms[1]), (r, l, &all)];
+        let cases = [
+            (l, world, &all),
+            (r, world, &all),
+            (l, torso, &arms[0]),
+            (r, torso, &arms[1]),
+            (r, l, &all),
+        ];
         for (frame, reference, group) in cases {
             let result = check_frame_jacobians(&tree, &q, frame, reference, group, FD);
-            assert!(result.is_ok(), "seed {seed}, {} in {}: {result:?}", tree.link_name(frame), tree.link_name(reference));
+            assert!(
+                result.is_ok(),
+                "seed {seed}, {} in {}: {result:?}",
+                tree.link_name(frame),
+                tree.link_name(reference)
+            );
         }
     }
 }
@@ -111,13 +152,29 @@ fn pr2_arm_manipulability_gradient_matches_finite_differences() {
 
 #[test]
 fn a_second_robot_with_rotated_frames_and_a_mimic_matches_finite_differences() {
-    let tree = Arc::new(load_urdf(&fixture("twist_arm.urdf"), &UrdfOptions { mobile_base: true, locked: vec![] }).unwrap());
+    let tree = Arc::new(
+        load_urdf(
+            &fixture("twist_arm.urdf"),
+            &UrdfOptions {
+                mobile_base: true,
+                locked: vec![],
+            },
+        )
+        .unwrap(),
+    );
     // j6 mimics j5: 3 base joints + 5 arm variables.
     assert_eq!(tree.dof(), 8);
-    let l1 = tree.variable_joint(tree.variable("j1").unwrap()).spec.limits;
+    let l1 = tree
+        .variable_joint(tree.variable("j1").unwrap())
+        .spec
+        .limits;
     assert_eq!((l1.soft_lower, l1.soft_upper), (-2.8, 2.8));
     let all = JointGroup::all(&tree);
-    let (tool, camera, l3) = (tree.link("tool").unwrap(), tree.link("camera").unwrap(), tree.link("l3").unwrap());
+    let (tool, camera, l3) = (
+        tree.link("tool").unwrap(),
+        tree.link("camera").unwrap(),
+        tree.link("l3").unwrap(),
+    );
     for seed in 0..SEEDS {
         let mut rng = ChaCha8Rng::seed_from_u64(400 + seed);
         let q = random_q(&tree, &mut rng);
@@ -131,23 +188,39 @@ fn a_second_robot_with_rotated_frames_and_a_mimic_matches_finite_differences() {
 /// The full PR2 description (meshes, transmissions, Gazebo tags, sensors,
 /// mimic fingers) lives outside the repository, in `shared/` beside it.
 fn reference_urdf() -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/robots/reference-urdf/pr2_description_1.13.1.urdf");
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/robots/reference-urdf/pr2_description_1.13.1.urdf");
     p.exists().then_some(p)
 }
 
 #[test]
 fn the_full_pr2_description_loads_and_agrees_with_the_shipped_model() {
     let Some(path) = reference_urdf() else {
-        assert!(std::env::var_os("CI").is_none(), "CI must have shared/robots/reference-urdf beside the checkout");
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must have shared/robots/reference-urdf beside the checkout"
+        );
         eprintln!("skipped: no shared/robots/reference-urdf beside the checkout");
         return;
     };
-    let full = load_urdf(&path, &UrdfOptions { mobile_base: true, locked: vec![] }).unwrap();
+    let full = load_urdf(
+        &path,
+        &UrdfOptions {
+            mobile_base: true,
+            locked: vec![],
+        },
+    )
+    .unwrap();
     let ours = Arc::new(pr2().unwrap());
     // Lock everything the shipped model does not have.
     let keep = ours.variable_names();
     let mut full = full;
-    let extra: Vec<String> = full.variable_names().into_iter().filter(|n| !keep.contains(n)).map(String::from).collect();
+    let extra: Vec<String> = full
+        .variable_names()
+        .into_iter()
+        .filter(|n| !keep.contains(n))
+        .map(String::from)
+        .collect();
     assert!(extra.iter().any(|n| n == "l_gripper_l_finger_joint") && extra.len() > 10);
     for name in &extra {
         full = full.lock_joint(name, 0.0).unwrap();
@@ -162,38 +235,83 @@ fn the_full_pr2_description_loads_and_agrees_with_the_shipped_model() {
         let mut rng = ChaCha8Rng::seed_from_u64(900 + seed);
         let q = random_q(&ours, &mut rng);
         // Same joint values by name (the full description lists the right arm first).
-        let q_full: Vec<f64> = full.variable_names().iter().map(|n| q[ours.variable(n).unwrap()]).collect();
-        let (a, b) = (KinematicState::new(ours.clone(), &q).unwrap(), KinematicState::new(full.clone(), &q_full).unwrap());
+        let q_full: Vec<f64> = full
+            .variable_names()
+            .iter()
+            .map(|n| q[ours.variable(n).unwrap()])
+            .collect();
+        let (a, b) = (
+            KinematicState::new(ours.clone(), &q).unwrap(),
+            KinematicState::new(full.clone(), &q_full).unwrap(),
+        );
         for g in PR2_GRIPPERS {
-            let (pa, pb) = (a.world_from(ours.link(g).unwrap()), b.world_from(full.link(g).unwrap()));
-            assert!((pa.translation - pb.translation).amax() < 1e-12, "seed {seed} {g}");
-            assert!((pa.rotation.matrix() - pb.rotation.matrix()).amax() < 1e-12, "seed {seed} {g}");
+            let (pa, pb) = (
+                a.world_from(ours.link(g).unwrap()),
+                b.world_from(full.link(g).unwrap()),
+            );
+            assert!(
+                (pa.translation - pb.translation).amax() < 1e-12,
+                "seed {seed} {g}"
+            );
+            assert!(
+                (pa.rotation.matrix() - pb.rotation.matrix()).amax() < 1e-12,
+                "seed {seed} {g}"
+            );
         }
     }
 }
 
 #[test]
 fn bad_urdfs_get_errors_that_name_the_element() {
-    let parse = |body: &str| parse_urdf(&format!("<robot name=\"t\">{body}</robot>"), "test.urdf", &UrdfOptions::default());
+    let parse = |body: &str| {
+        parse_urdf(
+            &format!("<robot name=\"t\">{body}</robot>"),
+            "test.urdf",
+            &UrdfOptions::default(),
+        )
+    };
     let link = |n: &str| format!("<link name=\"{n}\"/>");
     let joint = |n: &str, t: &str, p: &str, c: &str, extra: &str| {
         format!("<joint name=\"{n}\" type=\"{t}\"><parent link=\"{p}\"/><child link=\"{c}\"/>{extra}</joint>")
     };
     let msg = |r: Result<KinematicTree, UrdfError>| r.expect_err("must fail").to_string();
 
-    assert!(msg(parse_urdf("<robot><link", "broken.urdf", &UrdfOptions::default())).contains("broken.urdf"));
+    assert!(msg(parse_urdf(
+        "<robot><link",
+        "broken.urdf",
+        &UrdfOptions::default()
+    ))
+    .contains("broken.urdf"));
     let missing = msg(parse(&(link("a") + &joint("j", "fixed", "a", "ghost", ""))));
-    assert!(missing.contains("`j`") && missing.contains("ghost"), "{missing}");
-    let cycle = msg(parse(&(link("a") + &link("b") + &joint("j1", "fixed", "a", "b", "") + &joint("j2", "fixed", "b", "a", ""))));
+    assert!(
+        missing.contains("`j`") && missing.contains("ghost"),
+        "{missing}"
+    );
+    let cycle = msg(parse(
+        &(link("a")
+            + &link("b")
+            + &joint("j1", "fixed", "a", "b", "")
+            + &joint("j2", "fixed", "b", "a", "")),
+    ));
     assert!(cycle.contains("tree"), "{cycle}");
     let zero = msg(parse(&(link("a") + &link("b") + &joint("j", "revolute", "a", "b", "<axis xyz=\"0 0 0\"/><limit lower=\"-1\" upper=\"1\" effort=\"1\" velocity=\"1\"/>"))));
     assert!(zero.contains("`j`") && zero.contains("axis"), "{zero}");
-    let floating = msg(parse(&(link("a") + &link("b") + &joint("f", "floating", "a", "b", ""))));
-    assert!(floating.contains("`f`") && floating.contains("floating"), "{floating}");
-    let nan = msg(parse(&(link("a") + &link("b") + &joint("j", "fixed", "a", "b", "<origin xyz=\"0 nan 0\"/>"))));
+    let floating = msg(parse(
+        &(link("a") + &link("b") + &joint("f", "floating", "a", "b", "")),
+    ));
+    assert!(
+        floating.contains("`f`") && floating.contains("floating"),
+        "{floating}"
+    );
+    let nan = msg(parse(
+        &(link("a") + &link("b") + &joint("j", "fixed", "a", "b", "<origin xyz=\"0 nan 0\"/>")),
+    ));
     assert!(nan.contains("`j`"), "{nan}");
     let unknown = msg(by_name("atlas"));
     assert!(unknown.contains("pr2"), "{unknown}");
-    let io = msg(load_urdf(Path::new("/nonexistent/robot.urdf"), &UrdfOptions::default()));
+    let io = msg(load_urdf(
+        Path::new("/nonexistent/robot.urdf"),
+        &UrdfOptions::default(),
+    ));
     assert!(io.contains("/nonexistent/robot.urdf"), "{io}");
 }

@@ -68,12 +68,18 @@ pub fn report(
             FrameReport {
                 position: pose.translation.into(),
                 rotation: [0, 1, 2].map(|i| [r[(i, 0)], r[(i, 1)], r[(i, 2)]]),
-                jacobian: (0..6).map(|row| j.row(row).iter().copied().collect()).collect(),
+                jacobian: (0..6)
+                    .map(|row| j.row(row).iter().copied().collect())
+                    .collect(),
             },
         );
     }
     Ok(KinematicsReport {
-        joints: tree.variable_names().iter().map(|s| s.to_string()).collect(),
+        joints: tree
+            .variable_names()
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
         frames: out,
     })
 }

@@ -4,4 +4,5 @@
 //! report ([`kinematics_report`]); RON specs and the scenario runner follow.
 #![deny(missing_docs)]
 
+pub mod cli;
 pub mod kinematics_report;
