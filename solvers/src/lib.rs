@@ -1,1 +1,57 @@
-//! placeholder
+//! # qpstack-solvers
+//!
+//! Backends of [`qpstack_core::QpSolver`], one file each behind a cargo
+//! feature, chosen by the typed [`Backend`] enum rather than by string.
+#![deny(missing_docs)]
+
+#[cfg(feature = "clarabel")]
+pub mod clarabel;
+
+use qpstack_core::QpSolver;
+use thiserror::Error;
+
+/// The backends qpstack knows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Backend {
+    /// Clarabel (interior point, pure Rust).
+    Clarabel,
+}
+
+impl Backend {
+    /// Every backend, with its name.
+    pub const ALL: &'static [(&'static str, Backend)] = &[("clarabel", Backend::Clarabel)];
+
+    /// The backend named `name`.
+    pub fn from_name(name: &str) -> Result<Self, BackendError> {
+        Self::ALL.iter().find(|(n, _)| *n == name).map(|(_, b)| *b).ok_or_else(|| BackendError::Unknown {
+            name: name.to_string(),
+            known: Self::ALL.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
+        })
+    }
+
+    /// A solver of this backend with its default (tight) settings.
+    pub fn solver(self) -> Result<Box<dyn QpSolver>, BackendError> {
+        match self {
+            #[cfg(feature = "clarabel")]
+            Backend::Clarabel => Ok(Box::new(clarabel::Clarabel::default())),
+            #[cfg(not(feature = "clarabel"))]
+            Backend::Clarabel => Err(BackendError::NotBuilt("clarabel")),
+        }
+    }
+}
+
+/// A backend that cannot be had.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum BackendError {
+    /// No backend has this name.
+    #[error("no solver backend named `{name}` (known: {known})")]
+    Unknown {
+        /// The name asked for.
+        name: String,
+        /// The known names.
+        known: String,
+    },
+    /// The backend's cargo feature is off in this build.
+    #[error("the `{0}` backend is not built in: enable the cargo feature `{0}`")]
+    NotBuilt(&'static str),
+}

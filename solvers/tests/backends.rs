@@ -1,0 +1,114 @@
+//! Every backend against QPs whose optimum is known by construction (KKT
+//! conditions), including degenerate (zero-multiplier active) rows, and
+//! against infeasible and unbounded problems.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail by panicking
+
+use nalgebra::{DMatrix, DVector};
+use qpstack_core::{QpProblem, SolveError};
+use qpstack_solvers::Backend;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// A strictly convex QP with optimum `x*`: rows are active at the upper bound
+/// (multiplier > 0), at the lower bound (multiplier < 0), degenerate (active,
+/// multiplier 0), equalities, or inactive; `q = −P x* − Aᵀλ`.
+fn known_qp(rng: &mut ChaCha8Rng, n: usize, m: usize) -> (QpProblem, DVector<f64>) {
+    let g = DMatrix::from_fn(n, n, |_, _| rng.gen_range(-1.0..1.0));
+    // Condition number up to ~1e4, like a weighted control QP.
+    let d = DMatrix::from_diagonal(&DVector::from_fn(n, |i, _| 10f64.powf(-2.0 + 4.0 * i as f64 / n as f64)));
+    let p = &g * d * g.transpose() + DMatrix::identity(n, n) * 1e-3;
+    let p = (&p + p.transpose()) * 0.5;
+    let a = DMatrix::from_fn(m, n, |_, _| rng.gen_range(-1.0..1.0));
+    let x = DVector::from_fn(n, |_, _| rng.gen_range(-1.0..1.0));
+    let ax = &a * &x;
+    let (mut l, mut u, mut lambda) = (DVector::zeros(m), DVector::zeros(m), DVector::zeros(m));
+    for r in 0..m {
+        match r % 5 {
+            0 => {
+                lambda[r] = rng.gen_range(0.1..2.0);
+                u[r] = ax[r];
+                l[r] = f64::NEG_INFINITY;
+            }
+            1 => {
+                lambda[r] = -rng.gen_range(0.1..2.0);
+                l[r] = ax[r];
+                u[r] = ax[r] + rng.gen_range(0.1..1.0);
+            }
+            2 => {
+                u[r] = ax[r];
+                l[r] = ax[r] - 1.0;
+            }
+            3 => {
+                lambda[r] = rng.gen_range(-1.0..1.0);
+                l[r] = ax[r];
+                u[r] = ax[r];
+            }
+            _ => {
+                l[r] = ax[r] - rng.gen_range(0.1..1.0);
+                u[r] = f64::INFINITY;
+            }
+        }
+    }
+    let q = -(&p * &x) - a.transpose() * &lambda;
+    (QpProblem::new(p, q, a, l, u).unwrap(), x)
+}
+
+#[test]
+fn every_backend_finds_the_known_optimum() {
+    for &(name, backend) in Backend::ALL {
+        let mut solver = backend.solver().unwrap();
+        let mut worst_dx: f64 = 0.0;
+        for seed in 0..60 {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let (n, m) = (rng.gen_range(2..18), rng.gen_range(0..30));
+            let (qp, x_star) = known_qp(&mut rng, n, m);
+            let s = solver.solve(&qp).unwrap_or_else(|e| panic!("{name} seed {seed}: {e}"));
+            let f_star = qp.objective(&x_star);
+            let gap = (s.objective - f_star).abs() / f_star.abs().max(1.0);
+            assert!(gap < 1e-6, "{name} seed {seed}: objective gap {gap:e}");
+            assert!(qp.violation(&s.x) < 1e-7, "{name} seed {seed}: violation {:e}", qp.violation(&s.x));
+            // An interior-point method meets the rule above, but near degenerate
+            // rows (active with a zero multiplier) its x is only ~√tolerance exact.
+            let dx = (&s.x - &x_star).amax();
+            assert!(dx < 1e-4, "{name} seed {seed}: |x − x*| = {dx:e} ({:?})", s.status);
+            worst_dx = worst_dx.max(dx);
+        }
+        eprintln!("{name}: worst |x − x*| over 60 QPs = {worst_dx:.2e}");
+    }
+}
+
+#[test]
+fn infeasible_and_unbounded_problems_are_typed_errors_carrying_the_problem() {
+    for &(name, backend) in Backend::ALL {
+        let mut solver = backend.solver().unwrap();
+        // x ≥ 1 and x ≤ −1.
+        let infeasible = QpProblem::new(
+            DMatrix::identity(1, 1),
+            DVector::zeros(1),
+            DMatrix::from_row_slice(2, 1, &[1.0, 1.0]),
+            DVector::from_vec(vec![1.0, f64::NEG_INFINITY]),
+            DVector::from_vec(vec![f64::INFINITY, -1.0]),
+        )
+        .unwrap();
+        match solver.solve(&infeasible) {
+            Err(SolveError::Infeasible { problem, .. }) => assert_eq!(*problem, infeasible),
+            other => panic!("{name}: expected Infeasible, got {other:?}"),
+        }
+        // min −x with P = 0 and no bound.
+        let unbounded = QpProblem::new(
+            DMatrix::zeros(1, 1),
+            DVector::from_vec(vec![-1.0]),
+            DMatrix::zeros(0, 1),
+            DVector::zeros(0),
+            DVector::zeros(0),
+        )
+        .unwrap();
+        assert!(matches!(solver.solve(&unbounded), Err(SolveError::Unbounded { .. })), "{name}");
+    }
+}
+
+#[test]
+fn an_unknown_backend_name_lists_the_known_ones() {
+    let e = Backend::from_name("gurobi").unwrap_err().to_string();
+    assert!(e.contains("clarabel"), "{e}");
+}
