@@ -111,8 +111,16 @@ impl QpProblem {
         for row in 0..m {
             let (lower, upper) = (l[row], u[row]);
             if lower.is_nan() || upper.is_nan() {
-                let (what, value) = if lower.is_nan() { ("l", lower) } else { ("u", upper) };
-                return Err(QpError::NonFinite { what, index: row, value });
+                let (what, value) = if lower.is_nan() {
+                    ("l", lower)
+                } else {
+                    ("u", upper)
+                };
+                return Err(QpError::NonFinite {
+                    what,
+                    index: row,
+                    value,
+                });
             }
             if lower > upper {
                 return Err(QpError::BoundsCrossed { row, lower, upper });
@@ -130,7 +138,12 @@ impl QpProblem {
         }
         if worst.0 > 1e-12 * scale {
             let (_, row, col) = worst;
-            return Err(QpError::NotSymmetric { row, col, a: p[(row, col)], b: p[(col, row)] });
+            return Err(QpError::NotSymmetric {
+                row,
+                col,
+                a: p[(row, col)],
+                b: p[(col, row)],
+            });
         }
         if n > 0 {
             let min_eigenvalue = p.clone().symmetric_eigenvalues().min();
@@ -268,7 +281,15 @@ pub trait QpSolver {
 mod tests {
     use super::*;
 
-    fn ok() -> (DMatrix<f64>, DVector<f64>, DMatrix<f64>, DVector<f64>, DVector<f64>) {
+    type Parts = (
+        DMatrix<f64>,
+        DVector<f64>,
+        DMatrix<f64>,
+        DVector<f64>,
+        DVector<f64>,
+    );
+
+    fn ok() -> Parts {
         (
             DMatrix::identity(2, 2),
             DVector::from_vec(vec![1.0, -1.0]),
@@ -282,18 +303,46 @@ mod tests {
     fn malformed_problems_are_named() {
         let (p, q, a, l, u) = ok();
         assert!(QpProblem::new(p.clone(), q.clone(), a.clone(), l.clone(), u.clone()).is_ok());
-        let e = QpProblem::new(DMatrix::identity(3, 3), q.clone(), a.clone(), l.clone(), u.clone());
+        let e = QpProblem::new(
+            DMatrix::identity(3, 3),
+            q.clone(),
+            a.clone(),
+            l.clone(),
+            u.clone(),
+        );
         assert!(matches!(e, Err(QpError::Dimension { what: "P", .. })));
-        let e = QpProblem::new(p.clone(), q.clone(), a.clone(), DVector::from_vec(vec![2.0]), u.clone());
+        let e = QpProblem::new(
+            p.clone(),
+            q.clone(),
+            a.clone(),
+            DVector::from_vec(vec![2.0]),
+            u.clone(),
+        );
         assert!(matches!(e, Err(QpError::BoundsCrossed { row: 0, .. })));
         let mut bad = p.clone();
         bad[(0, 1)] = 0.5;
         let e = QpProblem::new(bad, q.clone(), a.clone(), l.clone(), u.clone());
-        assert!(matches!(e, Err(QpError::NotSymmetric { row: 0, col: 1, .. })));
+        assert!(matches!(
+            e,
+            Err(QpError::NotSymmetric { row: 0, col: 1, .. })
+        ));
         let e = QpProblem::new(-p.clone(), q.clone(), a.clone(), l.clone(), u.clone());
         assert!(matches!(e, Err(QpError::NotConvex { .. })));
-        let e = QpProblem::new(p.clone(), DVector::from_vec(vec![f64::NAN, 0.0]), a.clone(), l.clone(), u.clone());
-        assert!(matches!(e, Err(QpError::NonFinite { what: "q", index: 0, .. })));
+        let e = QpProblem::new(
+            p.clone(),
+            DVector::from_vec(vec![f64::NAN, 0.0]),
+            a.clone(),
+            l.clone(),
+            u.clone(),
+        );
+        assert!(matches!(
+            e,
+            Err(QpError::NonFinite {
+                what: "q",
+                index: 0,
+                ..
+            })
+        ));
         let e = QpProblem::new(p, q, a, DVector::from_vec(vec![f64::NAN]), u);
         assert!(matches!(e, Err(QpError::NonFinite { what: "l", .. })));
     }

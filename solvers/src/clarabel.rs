@@ -9,7 +9,7 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use nalgebra::{DMatrix, DVector};
 use qpstack_core::{QpProblem, QpSolution, QpSolver, QpStatus, SolveError};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 /// Settings of the Clarabel backend. The defaults are tighter than
 /// Clarabel's own (1e-8): on badly conditioned control QPs those return
@@ -66,6 +66,9 @@ fn csc(m: &DMatrix<f64>, upper_only: bool) -> CscMatrix<f64> {
     CscMatrix::new(rows, cols, colptr, rowval, nzval)
 }
 
+/// A row of Clarabel's `Ax + s = b`: (row of `A`, sign, `b` entry).
+type Row = (usize, f64, f64);
+
 impl QpSolver for Clarabel {
     fn name(&self) -> &'static str {
         "clarabel"
@@ -74,7 +77,7 @@ impl QpSolver for Clarabel {
     fn solve(&mut self, qp: &QpProblem) -> Result<QpSolution, SolveError> {
         let start = Instant::now();
         let (n, a, l, u) = (qp.n(), qp.a(), qp.l(), qp.u());
-        let (mut eq, mut ineq): (Vec<(usize, f64, f64)>, Vec<(usize, f64, f64)>) = (Vec::new(), Vec::new());
+        let (mut eq, mut ineq): (Vec<Row>, Vec<Row>) = (Vec::new(), Vec::new());
         for r in 0..qp.m() {
             if l[r] == u[r] {
                 eq.push((r, 1.0, u[r]));
@@ -87,7 +90,7 @@ impl QpSolver for Clarabel {
                 ineq.push((r, -1.0, -l[r]));
             }
         }
-        let rows: Vec<&(usize, f64, f64)> = eq.iter().chain(ineq.iter()).collect();
+        let rows: Vec<&Row> = eq.iter().chain(ineq.iter()).collect();
         let big_a = DMatrix::from_fn(rows.len(), n, |i, j| rows[i].1 * a[(rows[i].0, j)]);
         let b: Vec<f64> = rows.iter().map(|r| r.2).collect();
         let mut cones = Vec::new();
@@ -112,8 +115,15 @@ impl QpSolver for Clarabel {
             problem: Box::new(qp.clone()),
         };
         let q: Vec<f64> = qp.q().iter().copied().collect();
-        let mut solver = DefaultSolver::new(&csc(qp.p(), true), &q, &csc(&big_a, false), &b, &cones, settings)
-            .map_err(|e| failed(format!("set-up: {e:?}")))?;
+        let mut solver = DefaultSolver::new(
+            &csc(qp.p(), true),
+            &q,
+            &csc(&big_a, false),
+            &b,
+            &cones,
+            settings,
+        )
+        .map_err(|e| failed(format!("set-up: {e:?}")))?;
         solver.solve();
         let status = match solver.solution.status {
             SolverStatus::Solved => QpStatus::Solved,
@@ -138,7 +148,7 @@ impl QpSolver for Clarabel {
             x,
             status,
             iterations: solver.info.iterations,
-            solve_time: Duration::from(start.elapsed()),
+            solve_time: start.elapsed(),
         })
     }
 }

@@ -23,10 +23,18 @@ impl Backend {
 
     /// The backend named `name`.
     pub fn from_name(name: &str) -> Result<Self, BackendError> {
-        Self::ALL.iter().find(|(n, _)| *n == name).map(|(_, b)| *b).ok_or_else(|| BackendError::Unknown {
-            name: name.to_string(),
-            known: Self::ALL.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
-        })
+        Self::ALL
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, b)| *b)
+            .ok_or_else(|| BackendError::Unknown {
+                name: name.to_string(),
+                known: Self::ALL
+                    .iter()
+                    .map(|(n, _)| *n)
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
     }
 
     /// A solver of this backend with its default (tight) settings.

@@ -15,7 +15,9 @@ use rand_chacha::ChaCha8Rng;
 fn known_qp(rng: &mut ChaCha8Rng, n: usize, m: usize) -> (QpProblem, DVector<f64>) {
     let g = DMatrix::from_fn(n, n, |_, _| rng.gen_range(-1.0..1.0));
     // Condition number up to ~1e4, like a weighted control QP.
-    let d = DMatrix::from_diagonal(&DVector::from_fn(n, |i, _| 10f64.powf(-2.0 + 4.0 * i as f64 / n as f64)));
+    let d = DMatrix::from_diagonal(&DVector::from_fn(n, |i, _| {
+        10f64.powf(-2.0 + 4.0 * i as f64 / n as f64)
+    }));
     let p = &g * d * g.transpose() + DMatrix::identity(n, n) * 1e-3;
     let p = (&p + p.transpose()) * 0.5;
     let a = DMatrix::from_fn(m, n, |_, _| rng.gen_range(-1.0..1.0));
@@ -62,15 +64,25 @@ fn every_backend_finds_the_known_optimum() {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             let (n, m) = (rng.gen_range(2..18), rng.gen_range(0..30));
             let (qp, x_star) = known_qp(&mut rng, n, m);
-            let s = solver.solve(&qp).unwrap_or_else(|e| panic!("{name} seed {seed}: {e}"));
+            let s = solver
+                .solve(&qp)
+                .unwrap_or_else(|e| panic!("{name} seed {seed}: {e}"));
             let f_star = qp.objective(&x_star);
             let gap = (s.objective - f_star).abs() / f_star.abs().max(1.0);
             assert!(gap < 1e-6, "{name} seed {seed}: objective gap {gap:e}");
-            assert!(qp.violation(&s.x) < 1e-7, "{name} seed {seed}: violation {:e}", qp.violation(&s.x));
+            assert!(
+                qp.violation(&s.x) < 1e-7,
+                "{name} seed {seed}: violation {:e}",
+                qp.violation(&s.x)
+            );
             // An interior-point method meets the rule above, but near degenerate
             // rows (active with a zero multiplier) its x is only ~√tolerance exact.
             let dx = (&s.x - &x_star).amax();
-            assert!(dx < 1e-4, "{name} seed {seed}: |x − x*| = {dx:e} ({:?})", s.status);
+            assert!(
+                dx < 1e-4,
+                "{name} seed {seed}: |x − x*| = {dx:e} ({:?})",
+                s.status
+            );
             worst_dx = worst_dx.max(dx);
         }
         eprintln!("{name}: worst |x − x*| over 60 QPs = {worst_dx:.2e}");
@@ -103,7 +115,10 @@ fn infeasible_and_unbounded_problems_are_typed_errors_carrying_the_problem() {
             DVector::zeros(0),
         )
         .unwrap();
-        assert!(matches!(solver.solve(&unbounded), Err(SolveError::Unbounded { .. })), "{name}");
+        assert!(
+            matches!(solver.solve(&unbounded), Err(SolveError::Unbounded { .. })),
+            "{name}"
+        );
     }
 }
 

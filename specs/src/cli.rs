@@ -2,8 +2,10 @@
 //! the given output streams so tests drive exactly what the binary runs.
 
 use crate::kinematics_report::report;
+use crate::problem_file::parse_problem;
 use clap::{ArgGroup, Parser, Subcommand};
 use qpstack_robots::{load_urdf, UrdfOptions};
+use qpstack_solvers::Backend;
 use std::collections::HashMap;
 use std::ffi::OsString;
 use std::io::Write;
@@ -40,6 +42,23 @@ enum Command {
         #[arg(long, value_delimiter = ',')]
         frames: Option<Vec<String>>,
     },
+    /// Solve a QP given as JSON: minimise ½xᵀPx + qᵀx subject to l ≤ Ax ≤ u.
+    SolveQp {
+        /// {"P": [n rows of n], "q": [n], "A": [m rows of n], "l": [m], "u": [m]}; null = infinite bound.
+        problem: PathBuf,
+        /// The backend.
+        #[arg(long, default_value = "clarabel")]
+        solver: String,
+    },
+}
+
+#[derive(serde::Serialize)]
+struct SolveQpOutput {
+    x: Vec<f64>,
+    status: &'static str,
+    objective: f64,
+    iterations: u32,
+    solve_time_us: f64,
 }
 
 /// Runs the program on `args` (the first is the program name), writing
@@ -100,7 +119,27 @@ fn dispatch(command: Command, out: &mut dyn Write) -> Result<(), String> {
             let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
             writeln!(out, "{json}").map_err(|e| e.to_string())
         }
+        Command::SolveQp { problem, solver } => solve_qp(&problem, &solver, out),
     }
+}
+
+fn solve_qp(path: &PathBuf, solver: &str, out: &mut dyn Write) -> Result<(), String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let qp = parse_problem(&text, &path.display().to_string()).map_err(|e| e.to_string())?;
+    let mut backend = Backend::from_name(solver)
+        .and_then(Backend::solver)
+        .map_err(|e| e.to_string())?;
+    let s = backend.solve(&qp).map_err(|e| e.to_string())?;
+    let output = SolveQpOutput {
+        x: s.x.iter().copied().collect(),
+        status: s.status.as_str(),
+        objective: s.objective,
+        iterations: s.iterations,
+        solve_time_us: s.solve_time.as_secs_f64() * 1e6,
+    };
+    let json = serde_json::to_string(&output).map_err(|e| e.to_string())?;
+    writeln!(out, "{json}").map_err(|e| e.to_string())
 }
 
 fn read_config(path: &PathBuf) -> Result<HashMap<String, f64>, String> {

@@ -2,6 +2,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail by panicking
 
 mod kinematics_cmd;
+mod solve_qp_cmd;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
