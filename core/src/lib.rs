@@ -4,7 +4,9 @@
 //! kinematic trees built from plain data ([`tree`]), a state whose poses are
 //! always current ([`state`]), Jacobians of every kind with closed-form
 //! derivatives and manipulability ([`jacobian`]), serial chains ([`chain`]),
-//! virtual kinematic chains ([`vkc`]) and a finite-difference checker ([`fd`]).
+//! virtual kinematic chains ([`vkc`]), a finite-difference checker ([`fd`]),
+//! the constraint rule of Sec. IV-D ([`constraint`]) and the QP form with its
+//! backend trait ([`qp`]).
 //!
 //! Conventions: twists are `[v; ω]` (linear first), wrenches `[f; τ]`,
 //! SI units, `f64` only. Equation numbers refer to the paper in
@@ -13,6 +15,7 @@
 #![deny(missing_docs)]
 
 pub mod chain;
+pub mod constraint;
 pub mod error;
 pub mod fd;
 pub mod jacobian;
@@ -23,6 +26,7 @@ pub mod tree;
 pub mod vkc;
 
 pub use chain::{concatenate, SerialChain};
+pub use constraint::{ConstraintRule, Relation, RuleError};
 pub use error::KinematicsError;
 pub use jacobian::{JacobianKind, JointGroup, Manipulability};
 pub use qp::{QpError, QpProblem, QpSolution, QpSolver, QpStatus, SolveError};
