@@ -217,3 +217,37 @@ fn tempfile_dir(name: &str) -> std::path::PathBuf {
     std::fs::create_dir_all(&dir).unwrap();
     dir
 }
+
+#[test]
+fn kinematics_loads_a_urdf_and_adds_the_mobile_base_on_request() {
+    let urdf = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../robots/tests/fixtures/twist_arm.urdf"
+    );
+    let joints = |args: &[&str]| -> Vec<String> {
+        let out = qpstack(args);
+        assert!(out.success, "{}", String::from_utf8_lossy(&out.stderr));
+        let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+        report["joints"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|j| j.as_str().unwrap().to_string())
+            .collect()
+    };
+    // j6 mimics j5, so it is not a column.
+    assert_eq!(
+        joints(&["kinematics", "--urdf", urdf, "--frames", "tool"]),
+        ["j1", "j2", "j3", "j4", "j5"]
+    );
+    let with_base = joints(&[
+        "kinematics",
+        "--urdf",
+        urdf,
+        "--mobile-base",
+        "--frames",
+        "tool",
+    ]);
+    assert_eq!(&with_base[..3], &["base_x", "base_y", "base_yaw"]);
+    assert_eq!(with_base.len(), 8);
+}
