@@ -220,15 +220,15 @@ pub fn check_frame_jacobians(
             settings.tolerance,
         )?);
         let derivatives = state.jacobian_derivatives(frame, reference, kind, group);
+        let numeric = numerical_jacobian(
+            |x| {
+                let j = at(x).map(|s| s.jacobian(frame, reference, kind, group));
+                DVector::from_column_slice(j.as_ref().map(|j| j.as_slice()).unwrap_or(&[]))
+            },
+            &x0,
+            settings.step,
+        );
         for (k, dk) in derivatives.iter().enumerate() {
-            let numeric = numerical_jacobian(
-                |x| {
-                    let j = at(x).map(|s| s.jacobian(frame, reference, kind, group));
-                    DVector::from_column_slice(j.as_ref().map(|j| j.as_slice()).unwrap_or(&[]))
-                },
-                &x0,
-                settings.step,
-            );
             // Column k of the numerical Jacobian of vec(J) is vec(∂J/∂x_k).
             let col = numeric.column(k);
             let numeric_dk = DMatrix::from_column_slice(6, group.len(), col.as_slice());

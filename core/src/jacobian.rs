@@ -271,7 +271,7 @@ impl Manipulability {
             value: 0.0,
             gradient: DVector::zeros(n),
         };
-        let Some(chol) = mu.clone().cholesky() else {
+        let Some(chol) = mu.cholesky() else {
             return zero();
         };
         let det = chol.determinant();

@@ -133,9 +133,9 @@ impl KinematicState {
             })
     }
 
-    /// The world-axes twist of unit motion of joint `ji` about the world
-    /// origin's point of view, taken at `point`: `[ω × (point − p_j); ω]` for a
-    /// rotation, `[a; 0]` for a translation.
+    /// The velocity, in world axes, of the body point at `point` under unit
+    /// motion of joint `ji`: `[ω × (point − p_j); ω]` for a rotation, `[a; 0]`
+    /// for a translation.
     pub(crate) fn joint_motion_at(&self, ji: usize, point: &Vector3<f64>) -> Twist {
         let joint = &self.tree.joints()[ji];
         let a = self.axis_world[ji];

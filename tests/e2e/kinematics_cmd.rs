@@ -2,7 +2,7 @@
 //! homogeneous matrices built straight from the PR2 facts sheet (no URDF, no
 //! qpstack code), with the geometric Jacobian from joint axes and origins.
 
-use crate::{qpstack, seeded};
+use crate::{qpstack, scratch_dir, seeded};
 use nalgebra::{Matrix4, Vector3};
 use rand::Rng;
 use serde_json::Value;
@@ -100,7 +100,7 @@ fn independent(
 #[test]
 fn kinematics_agrees_with_an_independent_implementation() {
     let mut rng = seeded(11);
-    let dir = tempfile_dir("kinematics");
+    let dir = scratch_dir("kinematics");
     for trial in 0..20 {
         let names = ["base_x", "base_y", "base_yaw", "torso_lift_joint"]
             .into_iter()
@@ -168,7 +168,7 @@ fn kinematics_prints_every_link_without_frames() {
 
 #[test]
 fn kinematics_reports_bad_input_with_a_non_zero_exit() {
-    let dir = tempfile_dir("kinematics-errors");
+    let dir = scratch_dir("kinematics-errors");
     let bad_joint = dir.join("bad_joint.json");
     std::fs::write(&bad_joint, r#"{"l_elbow_flx_joint": 0.3}"#).unwrap();
     let out = qpstack(&[
@@ -210,12 +210,6 @@ fn kinematics_reports_bad_input_with_a_non_zero_exit() {
     assert!(!out.success);
     let out = qpstack(&["kinematics"]);
     assert!(!out.success);
-}
-
-fn tempfile_dir(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("qpstack-e2e-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
 }
 
 #[test]

@@ -32,6 +32,13 @@ pub fn qpstack(args: &[&str]) -> Output {
     }
 }
 
+/// A fresh scratch folder for one test's files.
+pub fn scratch_dir(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("qpstack-e2e-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
 /// A seeded generator, so every random test is reproducible.
 pub fn seeded(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)

@@ -1,13 +1,11 @@
 //! `qpstack solve-qp`: the JSON contract, a closed-form optimum, and
 //! malformed problems rejected with a message naming the problem.
 
-use crate::qpstack;
+use crate::{qpstack, scratch_dir};
 use serde_json::Value;
 
 fn write(name: &str, text: &str) -> String {
-    let dir = std::env::temp_dir().join(format!("qpstack-e2e-solveqp-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join(name);
+    let path = scratch_dir("solveqp").join(name);
     std::fs::write(&path, text).unwrap();
     path.to_string_lossy().into_owned()
 }
