@@ -28,6 +28,20 @@ pub enum Relation {
     },
 }
 
+impl Relation {
+    /// How far `value` is outside the set this relation allows around
+    /// `desired` (0 when satisfied).
+    pub fn violation(self, value: f64, desired: f64) -> f64 {
+        let e = value - desired;
+        match self {
+            Relation::Equal => e.abs(),
+            Relation::AtMost => e.max(0.0),
+            Relation::AtLeast => (-e).max(0.0),
+            Relation::Band { lower, upper } => (lower - e).max(e - upper).max(0.0),
+        }
+    }
+}
+
 /// A constraint rule that failed validation.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum RuleError {
@@ -104,6 +118,11 @@ impl ConstraintRule {
     /// The relation.
     pub fn relation(&self) -> Relation {
         self.relation
+    }
+
+    /// The gain `k`.
+    pub fn gain(&self) -> f64 {
+        self.gain
     }
 
     /// The slack weight `w`, if the constraint is soft.

@@ -8,7 +8,9 @@ use crate::error::KinematicsError;
 use crate::jacobian::{JacobianKind, JointGroup};
 use crate::spatial::{rotation_log, stack, Pose};
 use crate::state::KinematicState;
+use crate::task::{Context, Inputs, Task, TaskError};
 use crate::tree::{KinematicTree, LinkId};
+use crate::world::World;
 use nalgebra::{DMatrix, DVector, Matrix6xX};
 use std::sync::Arc;
 use thiserror::Error;
@@ -236,6 +238,69 @@ pub fn check_frame_jacobians(
         }
     }
     Ok(worst)
+}
+
+/// Checks a task at `world` and `inputs`: its gradient against central
+/// differences of its value over every position `[q; χ…]`, and its time
+/// derivative against a central difference in time. The task is updated once
+/// at the nominal point, as a stage would. Returns the largest scaled error.
+pub fn check_task(
+    task: &mut dyn Task,
+    world: &World,
+    inputs: &Inputs,
+    settings: FdSettings,
+) -> Result<f64, FdError> {
+    let invalid = |e: TaskError| FdError::Evaluation(e.to_string());
+    let ctx = Context { world, inputs };
+    task.update(&ctx).map_err(invalid)?;
+    let (dim, width) = (task.dim(), world.width());
+    let mut gradient = DMatrix::zeros(dim, width);
+    task.gradient(&ctx, &mut gradient).map_err(invalid)?;
+    let mut dt = DVector::zeros(dim);
+    task.time_derivative(&ctx, &mut dt).map_err(invalid)?;
+    let value_at = |w: &World, i: &Inputs| -> Result<DVector<f64>, FdError> {
+        let mut out = DVector::zeros(dim);
+        task.value(
+            &Context {
+                world: w,
+                inputs: i,
+            },
+            &mut out,
+        )
+        .map_err(invalid)?;
+        Ok(out)
+    };
+    let x0 = world.positions();
+    let mut moved = world.clone();
+    let mut failure = None;
+    let numeric = numerical_jacobian(
+        |x| {
+            let v = moved
+                .set_positions(x)
+                .map_err(|e| FdError::Evaluation(e.to_string()))
+                .and_then(|()| value_at(&moved, inputs));
+            v.unwrap_or_else(|e| {
+                failure = Some(e);
+                DVector::zeros(dim)
+            })
+        },
+        x0.as_slice(),
+        settings.step,
+    );
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    let worst = compare(&gradient, &numeric, settings.tolerance)?;
+    let shifted = |t: f64| Inputs { time: t, ..*inputs };
+    let plus = value_at(world, &shifted(inputs.time + settings.step))?;
+    let minus = value_at(world, &shifted(inputs.time - settings.step))?;
+    let numeric_dt = (plus - minus) / (2.0 * settings.step);
+    let worst_dt = compare(
+        &DMatrix::from_column_slice(dim, 1, dt.as_slice()),
+        &DMatrix::from_column_slice(dim, 1, numeric_dt.as_slice()),
+        settings.tolerance,
+    )?;
+    Ok(worst.max(worst_dt))
 }
 
 /// A 6×n matrix as a dynamic one.

@@ -5,8 +5,9 @@
 //! always current ([`state`]), Jacobians of every kind with closed-form
 //! derivatives and manipulability ([`jacobian`]), serial chains ([`chain`]),
 //! virtual kinematic chains ([`vkc`]), a finite-difference checker ([`fd`]),
-//! the constraint rule of Sec. IV-D ([`constraint`]) and the QP form with its
-//! backend trait ([`qp`]).
+//! the constraint rule of Sec. IV-D ([`constraint`]), the QP form with its
+//! backend trait ([`qp`]), the world a task sees ([`world`]), the task and
+//! objective traits ([`task`]), and stages and stacks of QPs ([`stage`]).
 //!
 //! Conventions: twists are `[v; ω]` (linear first), wrenches `[f; τ]`,
 //! SI units, `f64` only. Equation numbers refer to the paper in
@@ -21,9 +22,12 @@ pub mod fd;
 pub mod jacobian;
 pub mod qp;
 pub mod spatial;
+pub mod stage;
 pub mod state;
+pub mod task;
 pub mod tree;
 pub mod vkc;
+pub mod world;
 
 pub use chain::{concatenate, SerialChain};
 pub use constraint::{ConstraintRule, Relation, RuleError};
@@ -31,6 +35,11 @@ pub use error::KinematicsError;
 pub use jacobian::{JacobianKind, JointGroup, Manipulability};
 pub use qp::{QpError, QpProblem, QpSolution, QpSolver, QpStatus, SolveError};
 pub use spatial::{Pose, Twist, Wrench};
+pub use stage::{
+    Constraint, Stack, StackResult, Stage, StageError, StageQp, StageResult, TaskReport, Variables,
+};
 pub use state::KinematicState;
+pub use task::{Context, Inputs, Objective, Task, TaskError};
 pub use tree::{JointKind, JointLimits, JointSpec, KinematicTree, LinkId, MimicSpec};
 pub use vkc::{virtual_end_effector, ExtendedChain, VirtualChain, VirtualJoint, VirtualJointKind};
+pub use world::{AttachedChain, Frame, World};

@@ -270,7 +270,7 @@ pub enum SolveError {
 
 /// A QP backend. `&mut self` lets a backend keep its workspace and warm-start
 /// from one control tick to the next.
-pub trait QpSolver {
+pub trait QpSolver: Send {
     /// The backend's name (`"clarabel"`, ...).
     fn name(&self) -> &'static str;
     /// Solves `qp`.

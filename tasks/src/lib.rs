@@ -1,1 +1,45 @@
-//! placeholder
+//! # qpstack-tasks
+//!
+//! The task library: one file per task family, each implementing
+//! [`qpstack_core::Task`] or [`qpstack_core::Objective`] and naming the
+//! equation of the paper it implements. Every gradient and time derivative
+//! is checked against finite differences (`tests/tasks.rs`).
+//!
+//! | family | file | equation |
+//! |---|---|---|
+//! | frame pose / position / orientation tracking | [`frame`] | Sec. IV-D.2 (feed-forward) |
+//! | admittance law, master chain, naive formulation | [`admittance`] | (4), (7), (6), (5) |
+//! | closed-loop orientation and translation | [`closed_loop`] | (2), (3) |
+//! | coordination with a virtual chain | [`coordination`] | (8) |
+//! | manipulability (objective) | [`manipulability`] | (9) |
+//! | base obstacle keep-out | [`obstacle`] | (10) |
+//! | end-effector height | [`height`] | (11) |
+//! | joint position limits (velocity dampers) | [`limits`] | Sec. IV-D.1 |
+//! | posture | [`posture`] | — |
+//! | joint-velocity regularisation (objective) | [`regularisation`] | Tables I–III |
+//!
+//! Joint velocity limits are hard bounds on a stage's variables
+//! ([`qpstack_core::Stage::limit_velocities`]), not rows.
+#![deny(missing_docs)]
+
+pub mod admittance;
+pub mod closed_loop;
+pub mod coordination;
+pub mod frame;
+pub mod height;
+pub mod limits;
+pub mod manipulability;
+pub mod obstacle;
+pub mod posture;
+pub mod regularisation;
+
+pub use admittance::Admittance;
+pub use closed_loop::{closed_loop_orientation, ClosedLoopTranslation};
+pub use coordination::{carried_midpoints, coordination};
+pub use frame::{FrameTracking, Part, Target};
+pub use height::Height;
+pub use limits::PositionLimits;
+pub use manipulability::{ManipulabilityObjective, Measured};
+pub use obstacle::ObstacleKeepOut;
+pub use posture::Posture;
+pub use regularisation::Regularisation;

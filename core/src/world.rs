@@ -1,0 +1,267 @@
+//! The robot's state together with its virtual chains' states: everything a
+//! task can depend on. Its velocity vector is `[q̇; χ̇₁; χ̇₂; …]` — the tree's
+//! variables first, then each virtual chain's joints — and every task's
+//! gradient is taken over that whole vector; a stage then picks its columns.
+
+use crate::error::KinematicsError;
+use crate::jacobian::{JacobianKind, JointGroup};
+use crate::spatial::{skew, Pose};
+use crate::state::KinematicState;
+use crate::tree::{JointLimits, LinkId};
+use crate::vkc::VirtualChain;
+use nalgebra::{DVector, Matrix6xX};
+
+/// A virtual chain attached to a robot frame, with its state `χ`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AttachedChain {
+    /// The chain.
+    pub chain: VirtualChain,
+    /// The robot frame it starts from (the torso for the PR2).
+    pub attach: LinkId,
+    /// Its joint values `χ`.
+    pub chi: DVector<f64>,
+}
+
+/// A frame a task can follow: a robot link carrying a fixed offset, or the
+/// end frame of a virtual chain.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Frame {
+    /// `g_link · offset`: a point rigidly carried by `link`.
+    Link {
+        /// The link.
+        link: LinkId,
+        /// The frame in the link's coordinates.
+        offset: Pose,
+    },
+    /// The end frame `g_attach · g_tv(χ)` of virtual chain number `chain`.
+    VirtualTip {
+        /// Index of the chain in the world.
+        chain: usize,
+    },
+}
+
+impl Frame {
+    /// A link's own frame.
+    pub fn link(link: LinkId) -> Self {
+        Frame::Link {
+            link,
+            offset: Pose::identity(),
+        }
+    }
+}
+
+/// The robot's kinematic state and its attached virtual chains.
+#[derive(Debug, Clone)]
+pub struct World {
+    /// The robot.
+    pub state: KinematicState,
+    chains: Vec<AttachedChain>,
+    all: JointGroup,
+}
+
+impl World {
+    /// A world of `state` and virtual chains `chains`.
+    pub fn new(state: KinematicState, chains: Vec<AttachedChain>) -> Result<Self, KinematicsError> {
+        for c in &chains {
+            c.chain.forward(c.chi.as_slice())?;
+        }
+        let all = JointGroup::all(state.tree());
+        Ok(Self { state, chains, all })
+    }
+
+    /// The virtual chains.
+    pub fn chains(&self) -> &[AttachedChain] {
+        &self.chains
+    }
+
+    /// Index of the virtual chain called `name`.
+    pub fn chain_index(&self, name: &str) -> Result<usize, KinematicsError> {
+        self.chains
+            .iter()
+            .position(|c| c.chain.name() == name)
+            .ok_or_else(|| KinematicsError::FrameNotFound {
+                name: name.to_string(),
+                closest: crate::error::closest_names(
+                    name,
+                    self.chains.iter().map(|c| c.chain.name()),
+                ),
+            })
+    }
+
+    /// Length of the velocity vector `[q̇; χ̇…]`.
+    pub fn width(&self) -> usize {
+        self.state.tree().dof() + self.chains.iter().map(|c| c.chain.dof()).sum::<usize>()
+    }
+
+    /// Where chain `k`'s `χ̇` starts in the velocity vector.
+    pub fn chain_offset(&self, k: usize) -> usize {
+        self.state.tree().dof()
+            + self.chains[..k]
+                .iter()
+                .map(|c| c.chain.dof())
+                .sum::<usize>()
+    }
+
+    /// The name of column `col` of the velocity vector (`chain/joint` for virtual joints).
+    pub fn column_name(&self, col: usize) -> String {
+        let dof = self.state.tree().dof();
+        if col < dof {
+            return self.state.tree().variable_names()[col].to_string();
+        }
+        let mut rest = col - dof;
+        for c in &self.chains {
+            if rest < c.chain.dof() {
+                return format!("{}/{}", c.chain.name(), c.chain.joints()[rest].name);
+            }
+            rest -= c.chain.dof();
+        }
+        format!("column {col}")
+    }
+
+    /// The limits of column `col`.
+    pub fn limits(&self, col: usize) -> JointLimits {
+        let dof = self.state.tree().dof();
+        if col < dof {
+            return self.state.tree().variable_joint(col).spec.limits;
+        }
+        let mut rest = col - dof;
+        for c in &self.chains {
+            if rest < c.chain.dof() {
+                return c.chain.joints()[rest].limits;
+            }
+            rest -= c.chain.dof();
+        }
+        JointLimits::unlimited()
+    }
+
+    /// The positions `[q; χ…]`.
+    pub fn positions(&self) -> DVector<f64> {
+        let mut x = DVector::zeros(self.width());
+        self.positions_into(&mut x);
+        x
+    }
+
+    /// Writes `[q; χ…]` into `out` (of length [`width`](Self::width)).
+    pub fn positions_into(&self, out: &mut DVector<f64>) {
+        let dof = self.state.tree().dof();
+        out.rows_mut(0, dof).copy_from(self.state.q());
+        let mut at = dof;
+        for c in &self.chains {
+            out.rows_mut(at, c.chi.len()).copy_from(&c.chi);
+            at += c.chi.len();
+        }
+    }
+
+    /// Sets `[q; χ…]`; NaN or a wrong length leaves the world unchanged.
+    pub fn set_positions(&mut self, x: &[f64]) -> Result<(), KinematicsError> {
+        if x.len() != self.width() {
+            return Err(KinematicsError::DimensionMismatch {
+                what: "positions [q; χ]".into(),
+                expected: self.width(),
+                found: x.len(),
+            });
+        }
+        if x.iter().any(|v| !v.is_finite()) {
+            return Err(KinematicsError::NonFinite("positions [q; χ]".into()));
+        }
+        let dof = self.state.tree().dof();
+        self.state.update(&x[..dof])?;
+        let mut at = dof;
+        for c in &mut self.chains {
+            let n = c.chi.len();
+            c.chi.copy_from_slice(&x[at..at + n]);
+            at += n;
+        }
+        Ok(())
+    }
+
+    /// Sets the state of chain `k` (e.g. re-synchronised by its inverse kinematics).
+    pub fn set_chi(&mut self, k: usize, chi: &[f64]) -> Result<(), KinematicsError> {
+        self.chains[k].chain.forward(chi)?;
+        self.chains[k].chi.copy_from_slice(chi);
+        Ok(())
+    }
+
+    /// Explicit Euler step `x ← x + dt · v` of positions by velocities `v`.
+    pub fn integrate(&mut self, velocities: &[f64], dt: f64) -> Result<(), KinematicsError> {
+        let mut x = self.positions();
+        if velocities.len() != x.len() {
+            return Err(KinematicsError::DimensionMismatch {
+                what: "velocities [q̇; χ̇]".into(),
+                expected: x.len(),
+                found: velocities.len(),
+            });
+        }
+        for (xi, vi) in x.iter_mut().zip(velocities) {
+            *xi += dt * vi;
+        }
+        self.set_positions(x.as_slice())
+    }
+
+    /// The pose of `frame` in `reference`.
+    pub fn pose(&self, frame: &Frame, reference: LinkId) -> Result<Pose, KinematicsError> {
+        match *frame {
+            Frame::Link { link, offset } => Ok(self.state.relative_pose(reference, link) * offset),
+            Frame::VirtualTip { chain } => {
+                let c = self.chain(chain)?;
+                Ok(self.state.relative_pose(reference, c.attach)
+                    * c.chain.forward(c.chi.as_slice())?)
+            }
+        }
+    }
+
+    /// The velocity Jacobian of `frame` relative to `reference` over the whole
+    /// velocity vector: rows are the linear velocity of the frame's origin and
+    /// the angular velocity, both in `reference`'s axes (origin-aligned).
+    pub fn jacobian(
+        &self,
+        frame: &Frame,
+        reference: LinkId,
+    ) -> Result<Matrix6xX<f64>, KinematicsError> {
+        let mut out = Matrix6xX::zeros(self.width());
+        let dof = self.state.tree().dof();
+        let (link, point) = match *frame {
+            Frame::Link { link, .. } => (link, self.pose(frame, reference)?.translation),
+            Frame::VirtualTip { chain } => {
+                let c = self.chain(chain)?;
+                let ref_from_attach = self.state.relative_pose(reference, c.attach);
+                let j_tv = c
+                    .chain
+                    .jacobian(c.chi.as_slice(), JacobianKind::OriginAligned)?;
+                let r = ref_from_attach.rotation.matrix();
+                let off = self.chain_offset(chain);
+                for k in 0..c.chain.dof() {
+                    let col = j_tv.column(k);
+                    out.fixed_view_mut::<3, 1>(0, off + k)
+                        .copy_from(&(r * col.fixed_rows::<3>(0)));
+                    out.fixed_view_mut::<3, 1>(3, off + k)
+                        .copy_from(&(r * col.fixed_rows::<3>(3)));
+                }
+                (c.attach, self.pose(frame, reference)?.translation)
+            }
+        };
+        // Robot columns: the link's own Jacobian, moved to the frame's origin:
+        // v_p = v_link + ω × (p − p_link).
+        let j = self
+            .state
+            .jacobian(link, reference, JacobianKind::OriginAligned, &self.all);
+        let r = skew(&(point - self.state.relative_pose(reference, link).translation));
+        for k in 0..dof {
+            let w = j.fixed_view::<3, 1>(3, k).into_owned();
+            let v = j.fixed_view::<3, 1>(0, k) - r * w;
+            out.fixed_view_mut::<3, 1>(0, k).copy_from(&v);
+            out.fixed_view_mut::<3, 1>(3, k).copy_from(&w);
+        }
+        Ok(out)
+    }
+
+    fn chain(&self, k: usize) -> Result<&AttachedChain, KinematicsError> {
+        self.chains
+            .get(k)
+            .ok_or(KinematicsError::DimensionMismatch {
+                what: "virtual chain index".into(),
+                expected: self.chains.len(),
+                found: k,
+            })
+    }
+}

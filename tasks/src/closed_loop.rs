@@ -1,0 +1,88 @@
+//! The closed-loop constraints of a fixed grasp (Sec. III-A): the relative
+//! orientation (2) and translation (3) of the grippers stay as they were
+//! when the task was made, in the reference (torso) frame.
+
+use crate::frame::{FrameTracking, Part, Target};
+use nalgebra::{DMatrix, DVector, Vector3};
+use qpstack_core::spatial::{skew, Pose};
+use qpstack_core::task::{Context, Task, TaskError};
+use qpstack_core::tree::LinkId;
+use qpstack_core::world::{Frame, World};
+
+/// (2): `Δε`, the vector part of the quaternion of `R_dᵀ R_e1ᵀ R_e2`, with
+/// the propagation `ε̇ = ½(ηI − S(ε)) (R_e1 R_d)ᵀ (ω₂ − ω₁)` (the rotation-log
+/// and quaternion forms agree to first order, `reproduction-notes.md` point 3).
+pub fn closed_loop_orientation(
+    name: &str,
+    world: &World,
+    e1: LinkId,
+    e2: LinkId,
+    reference: LinkId,
+) -> FrameTracking {
+    let relative = world.state.relative_pose(e1, e2);
+    let offset = Pose::from_rotation(relative.rotation);
+    FrameTracking::new(
+        name,
+        Frame::link(e2),
+        reference,
+        Target::Frame(Frame::Link { link: e1, offset }),
+        Part::Orientation,
+    )
+}
+
+/// (3), differentiated exactly (`reproduction-notes.md` point 2):
+/// `γ = R₁ᵀ(t₂ − t₁) − t_d` with
+/// `∂γ/∂x = R₁ᵀ(J₂,lin − J₁,lin + S(t₂ − t₁) J₁,ang)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClosedLoopTranslation {
+    name: String,
+    e1: LinkId,
+    e2: LinkId,
+    reference: LinkId,
+    desired: Vector3<f64>,
+}
+
+impl ClosedLoopTranslation {
+    /// Holds `e2`'s position in `e1` at its current value.
+    pub fn new(name: &str, world: &World, e1: LinkId, e2: LinkId, reference: LinkId) -> Self {
+        Self {
+            name: name.to_string(),
+            e1,
+            e2,
+            reference,
+            desired: world.state.relative_pose(e1, e2).translation,
+        }
+    }
+}
+
+impl Task for ClosedLoopTranslation {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn dim(&self) -> usize {
+        3
+    }
+
+    fn value(&self, ctx: &Context, out: &mut DVector<f64>) -> Result<(), TaskError> {
+        let s = &ctx.world.state;
+        let p1 = s.relative_pose(self.reference, self.e1);
+        let p2 = s.relative_pose(self.reference, self.e2);
+        let t = p1.rotation.inverse() * (p2.translation - p1.translation) - self.desired;
+        out.copy_from(&t);
+        Ok(())
+    }
+
+    fn gradient(&self, ctx: &Context, out: &mut DMatrix<f64>) -> Result<(), TaskError> {
+        let w = ctx.world;
+        let p1 = w.state.relative_pose(self.reference, self.e1);
+        let p2 = w.state.relative_pose(self.reference, self.e2);
+        let j1 = w.jacobian(&Frame::link(self.e1), self.reference)?;
+        let j2 = w.jacobian(&Frame::link(self.e2), self.reference)?;
+        let rt = p1.rotation.matrix().transpose();
+        let s = skew(&(p2.translation - p1.translation));
+        let g = rt * (j2.fixed_rows::<3>(0) - j1.fixed_rows::<3>(0) + s * j1.fixed_rows::<3>(3));
+        out.copy_from(&g);
+        Ok(())
+    }
+}

@@ -1,0 +1,178 @@
+//! Frame tracking: a frame's pose, position or orientation follows a target
+//! that is fixed, moves with a constant velocity (fed forward as `∂γ/∂t`,
+//! Sec. IV-D.2), or is another frame of the world.
+//!
+//! Rows, in the reference frame's axes: position `p − p*`, orientation the
+//! vector part `ε` of the quaternion of `R*ᵀR`, with the exact gradient
+//! `ε̇ = ½(ηI − S(ε)) R*ᵀ (ω − ω*)` (the propagation of (2)).
+
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix6xX, Rotation3, Vector3, Vector6};
+use qpstack_core::spatial::{Pose, Twist};
+use qpstack_core::task::{orientation_error, Context, Task, TaskError};
+use qpstack_core::tree::LinkId;
+use qpstack_core::world::{Frame, World};
+use std::ops::Range;
+
+/// Which rows of the pose error a task keeps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Part {
+    /// Position then orientation (6 rows).
+    Pose,
+    /// Position (3 rows).
+    Position,
+    /// Orientation (3 rows).
+    Orientation,
+}
+
+impl Part {
+    /// The rows of the 6-row error this part keeps.
+    pub fn rows(self) -> Range<usize> {
+        match self {
+            Part::Pose => 0..6,
+            Part::Position => 0..3,
+            Part::Orientation => 3..6,
+        }
+    }
+}
+
+/// What a tracked frame follows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Target {
+    /// A fixed pose in the reference frame.
+    Fixed(Pose),
+    /// A pose moving with constant `velocity = [v; ω]` (origin velocity and
+    /// angular velocity in the reference axes) from `start` at time 0:
+    /// `p*(t) = p₀ + v t`, `R*(t) = exp(S(ω) t) R₀`.
+    Moving {
+        /// The pose at `t = 0`.
+        start: Pose,
+        /// `[v; ω]`.
+        velocity: Twist,
+    },
+    /// Another frame of the world (its motion enters the gradient).
+    Frame(Frame),
+}
+
+impl Target {
+    /// The target pose and velocity `[v; ω]` at time `t`.
+    pub fn at(&self, t: f64) -> Option<(Pose, Twist)> {
+        match *self {
+            Target::Fixed(p) => Some((p, Twist::zeros())),
+            Target::Moving { start, velocity } => {
+                let v: Vector3<f64> = velocity.fixed_rows::<3>(0).into_owned();
+                let w: Vector3<f64> = velocity.fixed_rows::<3>(3).into_owned();
+                let r = Rotation3::new(w * t) * start.rotation;
+                Some((Pose::new(r, start.translation + v * t), velocity))
+            }
+            Target::Frame(_) => None,
+        }
+    }
+}
+
+/// The 6-row error of `actual` against `desired` and the orientation map `E`.
+pub(crate) fn pose_error(actual: &Pose, desired: &Pose) -> (Vector6<f64>, Matrix3<f64>) {
+    let (eps, e) = orientation_error(&actual.rotation, &desired.rotation);
+    let mut value = Vector6::zeros();
+    value
+        .fixed_rows_mut::<3>(0)
+        .copy_from(&(actual.translation - desired.translation));
+    value.fixed_rows_mut::<3>(3).copy_from(&eps);
+    (value, e)
+}
+
+/// Writes the rows `part` of `[J_lin; E J_ang]` into `out`.
+pub(crate) fn write_gradient(
+    part: Part,
+    j: &Matrix6xX<f64>,
+    e: &Matrix3<f64>,
+    out: &mut DMatrix<f64>,
+) {
+    let ang = e * j.fixed_rows::<3>(3);
+    for (o, r) in part.rows().enumerate() {
+        for c in 0..j.ncols() {
+            out[(o, c)] = if r < 3 { j[(r, c)] } else { ang[(r - 3, c)] };
+        }
+    }
+}
+
+/// Writes the rows `part` of a 6-row error into `out`.
+pub(crate) fn write_value(part: Part, value: &Vector6<f64>, out: &mut DVector<f64>) {
+    for (o, r) in part.rows().enumerate() {
+        out[o] = value[r];
+    }
+}
+
+/// `γ` = pose error of `frame` against `target`, both in `reference`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameTracking {
+    name: String,
+    frame: Frame,
+    reference: LinkId,
+    target: Target,
+    part: Part,
+}
+
+impl FrameTracking {
+    /// `frame` follows `target`, rows `part`, in `reference`'s coordinates.
+    pub fn new(name: &str, frame: Frame, reference: LinkId, target: Target, part: Part) -> Self {
+        Self {
+            name: name.to_string(),
+            frame,
+            reference,
+            target,
+            part,
+        }
+    }
+
+    fn target_pose(&self, world: &World, t: f64) -> Result<(Pose, Twist), TaskError> {
+        match self.target {
+            Target::Frame(f) => Ok((world.pose(&f, self.reference)?, Twist::zeros())),
+            _ => self.target.at(t).ok_or_else(|| TaskError::Invalid {
+                task: self.name.clone(),
+                reason: "target has no pose".into(),
+            }),
+        }
+    }
+}
+
+impl Task for FrameTracking {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn dim(&self) -> usize {
+        self.part.rows().len()
+    }
+
+    fn value(&self, ctx: &Context, out: &mut DVector<f64>) -> Result<(), TaskError> {
+        let actual = ctx.world.pose(&self.frame, self.reference)?;
+        let (desired, _) = self.target_pose(ctx.world, ctx.inputs.time)?;
+        write_value(self.part, &pose_error(&actual, &desired).0, out);
+        Ok(())
+    }
+
+    fn gradient(&self, ctx: &Context, out: &mut DMatrix<f64>) -> Result<(), TaskError> {
+        let actual = ctx.world.pose(&self.frame, self.reference)?;
+        let (desired, _) = self.target_pose(ctx.world, ctx.inputs.time)?;
+        let (_, e) = pose_error(&actual, &desired);
+        let mut j = ctx.world.jacobian(&self.frame, self.reference)?;
+        if let Target::Frame(f) = self.target {
+            j -= ctx.world.jacobian(&f, self.reference)?;
+        }
+        write_gradient(self.part, &j, &e, out);
+        Ok(())
+    }
+
+    fn time_derivative(&self, ctx: &Context, out: &mut DVector<f64>) -> Result<(), TaskError> {
+        let actual = ctx.world.pose(&self.frame, self.reference)?;
+        let (desired, velocity) = self.target_pose(ctx.world, ctx.inputs.time)?;
+        let (_, e) = pose_error(&actual, &desired);
+        let mut d = Vector6::zeros();
+        d.fixed_rows_mut::<3>(0)
+            .copy_from(&(-velocity.fixed_rows::<3>(0)));
+        d.fixed_rows_mut::<3>(3)
+            .copy_from(&(-(e * velocity.fixed_rows::<3>(3))));
+        write_value(self.part, &d, out);
+        Ok(())
+    }
+}

@@ -1,0 +1,428 @@
+//! Stages and stacks solved with Clarabel, checked against closed forms and
+//! KKT systems: hard and soft rows, priorities, known velocities, failures.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail by panicking
+
+mod common;
+
+use nalgebra::{DMatrix, DVector, Vector3};
+use qpstack_core::constraint::{ConstraintRule, Relation};
+use qpstack_core::jacobian::JointGroup;
+use qpstack_core::spatial::{Pose, Wrench};
+use qpstack_core::{
+    Constraint, Context, Frame, Inputs, Stack, Stage, StageError, Task, TaskError, Variables, World,
+};
+use qpstack_robots::{PR2_GRIPPERS, PR2_TORSO};
+use qpstack_solvers::Backend;
+use qpstack_tasks::*;
+
+fn clarabel() -> Box<dyn qpstack_core::QpSolver> {
+    Backend::Clarabel.solver().unwrap()
+}
+
+fn group(w: &World, name: &str, range: std::ops::Range<usize>) -> JointGroup {
+    let names: Vec<&str> = w.state.tree().variable_names()[range].to_vec();
+    JointGroup::new(w.state.tree(), name, &names).unwrap()
+}
+
+fn link(w: &World, name: &str) -> qpstack_core::LinkId {
+    w.state.tree().link(name).unwrap()
+}
+
+fn reach(w: &World) -> FrameTracking {
+    let target = Target::Fixed(Pose::from_xyz_rpy([0.7, 0.3, 0.9], [0.0; 3]));
+    let root = w.state.tree().root();
+    FrameTracking::new(
+        "reach",
+        Frame::link(link(w, PR2_GRIPPERS[0])),
+        root,
+        target,
+        Part::Position,
+    )
+}
+
+fn rule(relation: Relation, gain: f64, w: Option<f64>) -> ConstraintRule {
+    ConstraintRule::new(relation, gain, 0.0, w).unwrap()
+}
+
+/// The rows `G` (over the stage columns) and right-hand side `b` of an equality task.
+fn rows(task: &mut dyn Task, w: &World, cols: &[usize], gain: f64) -> (DMatrix<f64>, DVector<f64>) {
+    let inputs = Inputs::at(0.0);
+    let ctx = Context {
+        world: w,
+        inputs: &inputs,
+    };
+    task.update(&ctx).unwrap();
+    let mut v = DVector::zeros(task.dim());
+    task.value(&ctx, &mut v).unwrap();
+    let mut g = DMatrix::zeros(task.dim(), w.width());
+    task.gradient(&ctx, &mut g).unwrap();
+    (g.select_columns(cols), -v * gain)
+}
+
+fn solve_stage(stage: &mut Stage, w: &World) -> qpstack_core::StageResult {
+    let inputs = Inputs::at(0.0);
+    stage
+        .solve(
+            &Context {
+                world: w,
+                inputs: &inputs,
+            },
+            &DVector::zeros(w.width()),
+        )
+        .unwrap()
+}
+
+#[test]
+fn a_hard_equality_with_regularisation_gives_the_minimum_norm_solution() {
+    let w = common::pr2_world(2);
+    let left = group(&w, "left", 3..10);
+    let cols = left.variables().to_vec();
+    let mut stage = Stage::new("s", &w, &[Variables::Joints(left)], clarabel()).unwrap();
+    stage.add_constraint(Constraint::new(
+        Box::new(reach(&w)),
+        rule(Relation::Equal, 2.0, None),
+    ));
+    stage.add_objective(Box::new(
+        Regularisation::new("reg", cols.clone(), 1.0).unwrap(),
+    ));
+    let r = solve_stage(&mut stage, &w);
+    let (g, b) = rows(&mut reach(&w), &w, &cols, 2.0);
+    let expected = g.transpose() * (&g * g.transpose()).try_inverse().unwrap() * b;
+    assert!(
+        (&r.velocities - &expected).amax() < 1e-8,
+        "{}",
+        (&r.velocities - &expected).amax()
+    );
+    assert!(r.tasks[0].active && r.tasks[0].score == 0.0);
+}
+
+#[test]
+fn a_soft_equality_is_the_weighted_least_squares_it_should_be() {
+    let w = common::pr2_world(4);
+    let left = group(&w, "left", 3..10);
+    let cols = left.variables().to_vec();
+    let (weight, lambda) = (50.0, 0.3);
+    let mut stage = Stage::new("s", &w, &[Variables::Joints(left)], clarabel()).unwrap();
+    stage.add_constraint(Constraint::new(
+        Box::new(reach(&w)),
+        rule(Relation::Equal, 2.0, Some(weight)),
+    ));
+    stage.add_objective(Box::new(
+        Regularisation::new("reg", cols.clone(), lambda).unwrap(),
+    ));
+    let r = solve_stage(&mut stage, &w);
+    // min w‖Gx − b‖² + ½λ‖x‖²  ⇒  (2w GᵀG + λI) x = 2w Gᵀb.
+    let (g, b) = rows(&mut reach(&w), &w, &cols, 2.0);
+    let lhs = g.transpose() * &g * (2.0 * weight) + DMatrix::identity(7, 7) * lambda;
+    let expected = lhs
+        .lu()
+        .solve(&(g.transpose() * &b * (2.0 * weight)))
+        .unwrap();
+    assert!((&r.velocities - &expected).amax() < 1e-8);
+    let slack = &b - &g * &expected;
+    let report = &r.tasks[0];
+    assert!((&report.slack - &slack).amax() < 1e-8);
+    assert!((report.score - weight * slack.norm()).abs() < 1e-7);
+}
+
+#[test]
+fn a_higher_priority_level_is_kept_exactly_and_the_lower_one_optimised_in_its_nullspace() {
+    let w = common::pr2_world(6);
+    let left = group(&w, "left", 3..10);
+    let cols = left.variables().to_vec();
+    // Level 1: a posture that pulls every joint, conflicting with the reach.
+    let posture = || Posture::new("posture", cols.clone(), vec![0.5; 7]).unwrap();
+    let (ga, ba) = rows(&mut reach(&w), &w, &cols, 2.0);
+    let (gb, bb) = rows(&mut posture(), &w, &cols, 1.0);
+    let make = |levels: (usize, usize)| {
+        let mut stage =
+            Stage::new("s", &w, &[Variables::Joints(left.clone())], clarabel()).unwrap();
+        stage.add_constraint(
+            Constraint::new(Box::new(reach(&w)), rule(Relation::Equal, 2.0, Some(1.0)))
+                .at_level(levels.0),
+        );
+        stage.add_constraint(
+            Constraint::new(Box::new(posture()), rule(Relation::Equal, 1.0, Some(1.0)))
+                .at_level(levels.1),
+        );
+        stage.add_objective(Box::new(
+            Regularisation::new("reg", cols.clone(), 1e-3).unwrap(),
+        ));
+        stage
+    };
+    let strict = solve_stage(&mut make((0, 1)), &w);
+    assert_eq!(strict.solutions.len(), 2);
+    assert!(
+        strict.tasks[0].slack.amax() < 1e-8,
+        "level 0 kept: {}",
+        strict.tasks[0].slack
+    );
+    // Level 1 is the equality-constrained least squares: KKT of
+    // min ‖G_b x − b_b‖² + ½λ‖x‖²  s.t.  G_a x = b_a.
+    let lambda = 1e-3;
+    let n = 7;
+    let mut kkt = DMatrix::zeros(n + 3, n + 3);
+    kkt.view_mut((0, 0), (n, n))
+        .copy_from(&(gb.transpose() * &gb * 2.0 + DMatrix::identity(n, n) * lambda));
+    kkt.view_mut((0, n), (n, 3)).copy_from(&ga.transpose());
+    kkt.view_mut((n, 0), (3, n)).copy_from(&ga);
+    let mut rhs = DVector::zeros(n + 3);
+    rhs.rows_mut(0, n).copy_from(&(gb.transpose() * &bb * 2.0));
+    rhs.rows_mut(n, 3).copy_from(&ba);
+    let expected = kkt.lu().solve(&rhs).unwrap().rows(0, n).into_owned();
+    assert!(
+        (&strict.velocities - &expected).amax() < 1e-6,
+        "{}",
+        (&strict.velocities - &expected).amax()
+    );
+    // On one level the two trade off: the reach is no longer met exactly.
+    let flat = solve_stage(&mut make((0, 0)), &w);
+    assert_eq!(flat.solutions.len(), 1);
+    assert!(flat.tasks[0].slack.amax() > 1e-3);
+}
+
+#[test]
+fn a_soft_inequality_reports_its_slack_score_and_activity() {
+    let w = common::pr2_world(1);
+    let left = group(&w, "left", 3..10);
+    let cols = left.variables().to_vec();
+    let torso = link(&w, PR2_TORSO);
+    let e1 = Frame::link(link(&w, PR2_GRIPPERS[0]));
+    let z = w.pose(&e1, torso).unwrap().translation.z;
+    let mut stage = Stage::new("s", &w, &[Variables::Joints(left)], clarabel()).unwrap();
+    // Hard: stay where you are (all 7 joints still) — so the height limit below cannot be met.
+    stage.add_constraint(Constraint::new(
+        Box::new(
+            Posture::new(
+                "hold",
+                cols.clone(),
+                w.positions().select_rows(&cols).iter().copied().collect(),
+            )
+            .unwrap(),
+        ),
+        rule(Relation::Equal, 0.0, None),
+    ));
+    let height = ConstraintRule::new(Relation::AtMost, 1.0, 0.0, Some(20.0)).unwrap();
+    stage.add_constraint(
+        Constraint::new(Box::new(Height::new("height", e1, torso)), height)
+            .with_desired(DVector::from_element(1, z - 0.1))
+            .unwrap(),
+    );
+    stage.add_objective(Box::new(Regularisation::new("reg", cols, 1.0).unwrap()));
+    let r = solve_stage(&mut stage, &w);
+    let h = r.task("height").unwrap();
+    // Row: ż + ν ≤ −1·(z − (z − 0.1)) = −0.1 with ż = 0, so ν = −0.1.
+    assert!((h.slack[0] + 0.1).abs() < 1e-7, "{}", h.slack);
+    assert!((h.score - 20.0 * 0.1).abs() < 1e-6);
+    assert!((h.residual - 0.1).abs() < 1e-12 && h.active);
+    assert!(r.velocities.amax() < 1e-8);
+}
+
+#[test]
+fn a_later_stage_follows_what_an_earlier_one_solved() {
+    // Algorithm 1 in small: stage 1 moves base + VKC under (7); stage 2 moves
+    // the arms so both grippers follow J_tv χ̇ (8), rigid-body consistent.
+    let w = common::pr2_world(7);
+    let (root, torso) = (w.state.tree().root(), link(&w, PR2_TORSO));
+    let (e1, e2) = (link(&w, PR2_GRIPPERS[0]), link(&w, PR2_GRIPPERS[1]));
+    let base = group(&w, "base", 0..3);
+    let arms = group(&w, "arms", 3..17);
+    let vkc_cols: Vec<usize> = (17..23).collect();
+    let mut s1 = Stage::new(
+        "vkc",
+        &w,
+        &[Variables::Joints(base.clone()), Variables::Chain(0)],
+        clarabel(),
+    )
+    .unwrap();
+    let adm = Admittance::new(
+        "admittance",
+        Frame::VirtualTip { chain: 0 },
+        root,
+        [20.0; 6],
+    )
+    .unwrap();
+    s1.add_constraint(Constraint::new(
+        Box::new(adm),
+        rule(Relation::Equal, 0.0, None),
+    ));
+    let mut all = base.variables().to_vec();
+    all.extend(&vkc_cols);
+    s1.add_objective(Box::new(Regularisation::new("reg", all, 1.0).unwrap()));
+    let mut s2 = Stage::new("arms", &w, &[Variables::Joints(arms.clone())], clarabel()).unwrap();
+    for (name, e) in [("coord left", e1), ("coord right", e2)] {
+        s2.add_constraint(Constraint::new(
+            Box::new(coordination(name, &w, e, 0).unwrap()),
+            rule(Relation::Equal, 0.0, Some(1e6)),
+        ));
+    }
+    s2.add_objective(Box::new(
+        Regularisation::new("reg", arms.variables().to_vec(), 1e-4).unwrap(),
+    ));
+    let mut stack = Stack::new(vec![s1, s2]);
+    let inputs = Inputs {
+        time: 0.0,
+        wrench: Wrench::from_row_slice(&[2.0, 1.0, -1.0, 0.3, 0.2, -0.4]),
+    };
+    let r = stack
+        .solve(&Context {
+            world: &w,
+            inputs: &inputs,
+        })
+        .unwrap();
+    let v = &r.velocities;
+    assert!(
+        v.rows(17, 6).amax() > 1e-3,
+        "the VKC moves: {}",
+        v.rows(17, 6)
+    );
+    assert_eq!(r.disagreement, 0.0);
+    // Both carried F_v points move with the VKC tip: J_A v = J_tip v, 6 rows each.
+    let tip = w.jacobian(&Frame::VirtualTip { chain: 0 }, torso).unwrap() * v;
+    for f in carried_midpoints(&w, e1, e2) {
+        let carried = w.jacobian(&f, torso).unwrap() * v;
+        assert!((carried - tip).amax() < 1e-6, "coordination (8) holds");
+    }
+    // And the VKC tip moves with the admittance twist in the world frame.
+    let tip_world = w.jacobian(&Frame::VirtualTip { chain: 0 }, root).unwrap() * v;
+    let g = w.pose(&Frame::VirtualTip { chain: 0 }, root).unwrap();
+    let body = inputs.wrench / 20.0;
+    let expected_v = g.rotation * body.fixed_rows::<3>(0);
+    assert!((tip_world.fixed_rows::<3>(0) - expected_v).amax() < 1e-6);
+}
+
+#[test]
+fn two_stages_solving_the_same_joints_are_averaged_and_their_disagreement_reported() {
+    let w = common::pr2_world(3);
+    let base = group(&w, "base", 0..3);
+    let bcols = base.variables().to_vec();
+    let root = w.state.tree().root();
+    let mut stages = Vec::new();
+    for (i, x) in [(0, 0.5), (1, -0.5)] {
+        let mut s = Stage::new(
+            &format!("s{i}"),
+            &w,
+            &[Variables::Joints(base.clone())],
+            clarabel(),
+        )
+        .unwrap();
+        let target = Target::Fixed(Pose::from_xyz_rpy([x, 0.0, 0.0], [0.0; 3]));
+        let t = FrameTracking::new(
+            "go",
+            Frame::link(link(&w, "base_link")),
+            root,
+            target,
+            Part::Position,
+        );
+        s.add_constraint(Constraint::new(
+            Box::new(t),
+            rule(Relation::Equal, 1.0, Some(1.0)),
+        ));
+        s.add_objective(Box::new(
+            Regularisation::new("reg", bcols.clone(), 1e-6).unwrap(),
+        ));
+        stages.push(s);
+    }
+    let mut stack = Stack::new(stages);
+    let inputs = Inputs::at(0.0);
+    let r = stack
+        .solve(&Context {
+            world: &w,
+            inputs: &inputs,
+        })
+        .unwrap();
+    let (a, b) = (&r.stages[0].velocities, &r.stages[1].velocities);
+    assert!(((a + b) * 0.5 - r.velocities.select_rows(&bcols)).amax() < 1e-12);
+    assert!((r.disagreement - (a - b).norm()).abs() < 1e-12 && r.disagreement > 0.5);
+}
+
+#[test]
+fn contradictory_hard_rows_fail_with_the_qp_attached() {
+    let w = common::pr2_world(0);
+    let base = group(&w, "base", 0..1);
+    let mut s = Stage::new("s", &w, &[Variables::Joints(base)], clarabel()).unwrap();
+    for x in [1.0, -1.0] {
+        let p = Posture::new(&format!("to {x}"), vec![0], vec![w.positions()[0] - x]).unwrap();
+        s.add_constraint(Constraint::new(
+            Box::new(p),
+            rule(Relation::Equal, 1.0, None),
+        ));
+    }
+    let inputs = Inputs::at(0.0);
+    let err = s
+        .solve(
+            &Context {
+                world: &w,
+                inputs: &inputs,
+            },
+            &DVector::zeros(w.width()),
+        )
+        .unwrap_err();
+    match err {
+        StageError::Solve { source, .. } => match source {
+            qpstack_core::SolveError::Infeasible { problem, .. } => assert_eq!(problem.n(), 1),
+            other => panic!("expected infeasible, got {other}"),
+        },
+        other => panic!("expected a solve error, got {other}"),
+    }
+}
+
+/// A task that returns NaN: the stage must refuse it.
+struct Broken;
+impl Task for Broken {
+    fn name(&self) -> &str {
+        "broken"
+    }
+    fn dim(&self) -> usize {
+        1
+    }
+    fn value(&self, _: &Context, out: &mut DVector<f64>) -> Result<(), TaskError> {
+        out[0] = f64::NAN;
+        Ok(())
+    }
+    fn gradient(&self, _: &Context, _: &mut DMatrix<f64>) -> Result<(), TaskError> {
+        Ok(())
+    }
+}
+
+#[test]
+fn bad_layouts_and_nan_tasks_are_errors() {
+    let w = common::pr2_world(0);
+    let base = group(&w, "base", 0..3);
+    assert!(matches!(
+        Stage::new(
+            "s",
+            &w,
+            &[
+                Variables::Joints(base.clone()),
+                Variables::Joints(base.clone())
+            ],
+            clarabel()
+        ),
+        Err(StageError::Layout { .. })
+    ));
+    assert!(matches!(
+        Stage::new("s", &w, &[Variables::Chain(4)], clarabel()),
+        Err(StageError::Layout { .. })
+    ));
+    let mut s = Stage::new("s", &w, &[Variables::Joints(base)], clarabel()).unwrap();
+    s.add_constraint(Constraint::new(
+        Box::new(Broken),
+        rule(Relation::Equal, 1.0, None),
+    ));
+    let inputs = Inputs::at(0.0);
+    let err = s
+        .solve(
+            &Context {
+                world: &w,
+                inputs: &inputs,
+            },
+            &DVector::zeros(w.width()),
+        )
+        .unwrap_err();
+    assert!(
+        matches!(err, StageError::NonFinite { what: "value", .. }),
+        "{err}"
+    );
+    let _ = Vector3::<f64>::zeros();
+}
