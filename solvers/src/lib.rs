@@ -6,6 +6,8 @@
 
 #[cfg(feature = "clarabel")]
 pub mod clarabel;
+#[cfg(feature = "osqp")]
+pub mod osqp;
 
 use qpstack_core::QpSolver;
 use thiserror::Error;
@@ -15,11 +17,22 @@ use thiserror::Error;
 pub enum Backend {
     /// Clarabel (interior point, pure Rust).
     Clarabel,
+    /// OSQP (operator splitting, C; cargo feature `osqp`).
+    Osqp,
 }
 
 impl Backend {
     /// Every backend, with its name.
-    pub const ALL: &'static [(&'static str, Backend)] = &[("clarabel", Backend::Clarabel)];
+    pub const ALL: &'static [(&'static str, Backend)] =
+        &[("clarabel", Backend::Clarabel), ("osqp", Backend::Osqp)];
+
+    /// The backends built into this binary.
+    pub fn built() -> impl Iterator<Item = (&'static str, Backend)> {
+        Self::ALL
+            .iter()
+            .copied()
+            .filter(|(_, b)| b.solver().is_ok())
+    }
 
     /// The backend named `name`.
     pub fn from_name(name: &str) -> Result<Self, BackendError> {
@@ -44,6 +57,10 @@ impl Backend {
             Backend::Clarabel => Ok(Box::new(clarabel::Clarabel::default())),
             #[cfg(not(feature = "clarabel"))]
             Backend::Clarabel => Err(BackendError::NotBuilt("clarabel")),
+            #[cfg(feature = "osqp")]
+            Backend::Osqp => Ok(Box::new(osqp::Osqp::default())),
+            #[cfg(not(feature = "osqp"))]
+            Backend::Osqp => Err(BackendError::NotBuilt("osqp")),
         }
     }
 }

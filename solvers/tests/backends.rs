@@ -57,7 +57,7 @@ fn known_qp(rng: &mut ChaCha8Rng, n: usize, m: usize) -> (QpProblem, DVector<f64
 
 #[test]
 fn every_backend_finds_the_known_optimum() {
-    for &(name, backend) in Backend::ALL {
+    for (name, backend) in Backend::built() {
         let mut solver = backend.solver().unwrap();
         let mut worst_dx: f64 = 0.0;
         for seed in 0..60 {
@@ -91,7 +91,7 @@ fn every_backend_finds_the_known_optimum() {
 
 #[test]
 fn infeasible_and_unbounded_problems_are_typed_errors_carrying_the_problem() {
-    for &(name, backend) in Backend::ALL {
+    for (name, backend) in Backend::built() {
         let mut solver = backend.solver().unwrap();
         // x ≥ 1 and x ≤ −1.
         let infeasible = QpProblem::new(
@@ -126,4 +126,25 @@ fn infeasible_and_unbounded_problems_are_typed_errors_carrying_the_problem() {
 fn an_unknown_backend_name_lists_the_known_ones() {
     let e = Backend::from_name("gurobi").unwrap_err().to_string();
     assert!(e.contains("clarabel"), "{e}");
+}
+
+#[test]
+fn a_backend_reused_across_ticks_of_one_size_answers_like_a_fresh_one() {
+    // Consecutive control ticks: the same structure with drifting numbers.
+    for (name, backend) in Backend::built() {
+        let mut warm = backend.solver().unwrap();
+        for tick in 0..20 {
+            let mut rng = ChaCha8Rng::seed_from_u64(1000 + tick % 3);
+            let (qp, x_star) = known_qp(&mut rng, 12, 20);
+            let s = warm.solve(&qp).unwrap();
+            let dx = (&s.x - &x_star).amax();
+            assert!(dx < 1e-4, "{name} tick {tick}: |x − x*| = {dx:e}");
+            let fresh = backend.solver().unwrap().solve(&qp).unwrap();
+            let gap = (s.objective - fresh.objective).abs() / fresh.objective.abs().max(1.0);
+            assert!(
+                gap < 1e-6,
+                "{name} tick {tick}: warm and fresh differ by {gap:e}"
+            );
+        }
+    }
 }

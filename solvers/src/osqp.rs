@@ -1,0 +1,142 @@
+//! The OSQP operator-splitting backend (the C library, built with cmake).
+//!
+//! The workspace is kept between solves: when the next problem has the same
+//! size, only the values of `P`, `q`, `A`, `l`, `u` are updated (the matrices
+//! are passed dense, so the sparsity pattern never changes) and OSQP starts
+//! from the previous primal and dual solution — a warm start across control
+//! ticks. A problem of another size sets up a new workspace.
+
+use nalgebra::{DMatrix, DVector};
+use osqp::{CscMatrix, Problem, Settings, Status};
+use qpstack_core::{QpProblem, QpSolution, QpSolver, QpStatus, SolveError};
+use std::time::Instant;
+
+/// OSQP's stand-in for an infinite bound.
+const OSQP_INFINITY: f64 = 1e30;
+
+/// Settings of the OSQP backend. The defaults are far tighter than OSQP's
+/// own (`1e-3`), which on badly conditioned control QPs return velocities
+/// off by whole rad/s while reporting success; the solution is polished.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OsqpSettings {
+    /// Absolute and relative tolerance (default `1e-10`).
+    pub eps: f64,
+    /// Iteration limit (default 200 000).
+    pub max_iter: u32,
+    /// Polish the solution by solving the active set exactly (default on).
+    pub polish: bool,
+}
+
+impl Default for OsqpSettings {
+    fn default() -> Self {
+        Self {
+            eps: 1e-10,
+            max_iter: 200_000,
+            polish: true,
+        }
+    }
+}
+
+/// The OSQP backend, with its warm workspace.
+#[derive(Default)]
+pub struct Osqp {
+    settings: OsqpSettings,
+    workspace: Option<(Problem, usize, usize)>,
+}
+
+impl Osqp {
+    /// A backend with these settings.
+    pub fn new(settings: OsqpSettings) -> Self {
+        Self {
+            settings,
+            workspace: None,
+        }
+    }
+}
+
+fn dense_csc(m: &DMatrix<f64>) -> CscMatrix<'static> {
+    CscMatrix::from_column_iter_dense(m.nrows(), m.ncols(), m.iter().copied())
+}
+
+fn clamp(v: &DVector<f64>) -> Vec<f64> {
+    v.iter()
+        .map(|x| x.clamp(-OSQP_INFINITY, OSQP_INFINITY))
+        .collect()
+}
+
+impl QpSolver for Osqp {
+    fn name(&self) -> &'static str {
+        "osqp"
+    }
+
+    fn solve(&mut self, qp: &QpProblem) -> Result<QpSolution, SolveError> {
+        let start = Instant::now();
+        let failed = |reason: String| SolveError::Failed {
+            backend: "osqp",
+            reason,
+            problem: Box::new(qp.clone()),
+        };
+        let (n, m) = (qp.n(), qp.m());
+        let p = dense_csc(qp.p()).into_upper_tri();
+        let a = dense_csc(qp.a());
+        let q: Vec<f64> = qp.q().iter().copied().collect();
+        let (l, u) = (clamp(qp.l()), clamp(qp.u()));
+        match &mut self.workspace {
+            Some((problem, wn, wm)) if *wn == n && *wm == m => {
+                problem.update_P_A(p, a);
+                problem.update_lin_cost(&q);
+                problem.update_bounds(&l, &u);
+            }
+            slot => {
+                let s = &self.settings;
+                let settings = Settings::default()
+                    .eps_abs(s.eps)
+                    .eps_rel(s.eps)
+                    .eps_prim_inf(s.eps)
+                    .eps_dual_inf(s.eps)
+                    .max_iter(s.max_iter)
+                    .polish(s.polish)
+                    .polish_refine_iter(10)
+                    .verbose(false);
+                let problem = Problem::new(p, &q, a, &l, &u, &settings)
+                    .map_err(|e| failed(format!("set-up: {e}")))?;
+                *slot = Some((problem, n, m));
+            }
+        }
+        let Some((problem, _, _)) = self.workspace.as_mut() else {
+            unreachable!("the workspace was set up just above");
+        };
+        let status = problem.solve();
+        let iterations = status.iter();
+        let (x, status) = match status {
+            Status::Solved(s) => (s.x().to_vec(), QpStatus::Solved),
+            Status::SolvedInaccurate(s) => (s.x().to_vec(), QpStatus::AlmostSolved),
+            Status::PrimalInfeasible(_) | Status::PrimalInfeasibleInaccurate(_) => {
+                return Err(SolveError::Infeasible {
+                    backend: "osqp",
+                    problem: Box::new(qp.clone()),
+                })
+            }
+            Status::DualInfeasible(_) | Status::DualInfeasibleInaccurate(_) => {
+                return Err(SolveError::Unbounded {
+                    backend: "osqp",
+                    problem: Box::new(qp.clone()),
+                })
+            }
+            other => {
+                let reason = format!("{other:?}");
+                // A failed solve leaves no good warm start.
+                self.workspace = None;
+                return Err(failed(reason));
+            }
+        };
+        let x = DVector::from_vec(x);
+        Ok(QpSolution {
+            objective: qp.objective(&x),
+            x,
+            status,
+            iterations,
+            solve_time: start.elapsed(),
+        })
+    }
+}
