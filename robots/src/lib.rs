@@ -17,8 +17,19 @@ pub const SHIPPED: &[&str] = &["pr2"];
 
 /// A shipped robot by name (with its mobile base where it has one).
 pub fn by_name(name: &str) -> Result<KinematicTree, UrdfError> {
+    by_name_with(
+        name,
+        &UrdfOptions {
+            mobile_base: true,
+            locked: Vec::new(),
+        },
+    )
+}
+
+/// A shipped robot by name, with these options.
+pub fn by_name_with(name: &str, options: &UrdfOptions) -> Result<KinematicTree, UrdfError> {
     match name {
-        "pr2" => pr2(),
+        "pr2" => pr2_with(options),
         other => Err(UrdfError::UnknownRobot {
             name: other.to_string(),
             shipped: SHIPPED.join(", "),

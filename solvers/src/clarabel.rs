@@ -140,9 +140,18 @@ impl QpSolver for Clarabel {
                     problem: Box::new(qp.clone()),
                 })
             }
+            // Progress stalls near 1e-12 on badly scaled problems; the best
+            // iterate is kept if it is feasible to 1e-9 (checked below).
+            SolverStatus::InsufficientProgress => QpStatus::AlmostSolved,
             other => return Err(failed(format!("{other:?}"))),
         };
         let x = DVector::from_vec(solver.solution.x.clone());
+        let violation = qp.violation(&x);
+        if status == QpStatus::AlmostSolved && (violation.is_nan() || violation > 1e-9) {
+            return Err(failed(format!(
+                "stalled with a constraint violated by {violation:e}"
+            )));
+        }
         Ok(QpSolution {
             objective: qp.objective(&x),
             x,

@@ -1,13 +1,18 @@
 //! The `qpstack` command line: argument parsing and dispatch, writing to
 //! the given output streams so tests drive exactly what the binary runs.
 
+use crate::controller::Controller;
 use crate::kinematics_report::report;
+use crate::load::load_spec;
 use crate::problem_file::parse_problem;
+use crate::registry::Registry;
+use crate::runner::{self, Summary};
 use clap::{ArgGroup, Parser, Subcommand};
 use qpstack_robots::{load_urdf, UrdfOptions};
 use qpstack_solvers::Backend;
 use std::collections::HashMap;
 use std::ffi::OsString;
+use std::io::IsTerminal;
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -42,6 +47,40 @@ enum Command {
         #[arg(long, value_delimiter = ',')]
         frames: Option<Vec<String>>,
     },
+    /// Run a spec's scenario: writes timeseries.csv, summary.json and the paper's figures.
+    Run {
+        /// The RON spec.
+        spec: PathBuf,
+        /// Output folder (default: out/<spec name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// The QP backend, overriding the spec's.
+        #[arg(long)]
+        solver: Option<String>,
+        /// Override a spec value, e.g. --set scenario.duration=5 (repeatable).
+        #[arg(long = "set", value_name = "PATH=VALUE")]
+        set: Vec<String>,
+    },
+    /// Run several specs on the first one's scenario and compare them.
+    Compare {
+        /// The RON specs.
+        #[arg(required = true, num_args = 1..)]
+        specs: Vec<PathBuf>,
+        /// Output folder (default: out/compare).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override a value in every spec (repeatable).
+        #[arg(long = "set", value_name = "PATH=VALUE")]
+        set: Vec<String>,
+    },
+    /// Check a spec without running it.
+    Check {
+        /// The RON spec.
+        spec: PathBuf,
+        /// Override a spec value (repeatable).
+        #[arg(long = "set", value_name = "PATH=VALUE")]
+        set: Vec<String>,
+    },
     /// Solve a QP given as JSON: minimise ½xᵀPx + qᵀx subject to l ≤ Ax ≤ u.
     SolveQp {
         /// {"P": [n rows of n], "q": [n], "A": [m rows of n], "l": [m], "u": [m]}; null = infinite bound.
@@ -68,6 +107,17 @@ pub fn run(
     out: &mut dyn Write,
     err: &mut dyn Write,
 ) -> ExitCode {
+    run_with_registry(args, out, err, &Registry::new())
+}
+
+/// [`run`] with custom tasks: a program of your own can register its task
+/// types and hand the registry here, and its specs can then use them.
+pub fn run_with_registry(
+    args: impl IntoIterator<Item = OsString>,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+    registry: &Registry,
+) -> ExitCode {
     let cli = match Cli::try_parse_from(args) {
         Ok(cli) => cli,
         Err(e) => {
@@ -81,7 +131,7 @@ pub fn run(
             };
         }
     };
-    match dispatch(cli.command, out) {
+    match dispatch(cli.command, out, registry) {
         Ok(()) => ExitCode::SUCCESS,
         Err(message) => {
             let _ = writeln!(err, "error: {message}");
@@ -90,8 +140,51 @@ pub fn run(
     }
 }
 
-fn dispatch(command: Command, out: &mut dyn Write) -> Result<(), String> {
+fn dispatch(command: Command, out: &mut dyn Write, registry: &Registry) -> Result<(), String> {
     match command {
+        Command::Run {
+            spec,
+            out: dir,
+            solver,
+            mut set,
+        } => {
+            if let Some(s) = solver {
+                set.push(format!("solver.backend=\"{s}\""));
+            }
+            let loaded = load_spec(&spec, &set).map_err(|e| e.to_string())?;
+            let dir = dir.unwrap_or_else(|| PathBuf::from("out").join(&loaded.spec.name));
+            let progress = std::io::stderr().is_terminal();
+            let output =
+                runner::run(&loaded, registry, Some(&dir), progress).map_err(|e| e.to_string())?;
+            print_summary(out, &output.summary, &dir).map_err(|e| e.to_string())
+        }
+        Command::Compare {
+            specs,
+            out: dir,
+            set,
+        } => {
+            let dir = dir.unwrap_or_else(|| PathBuf::from("out").join("compare"));
+            let progress = std::io::stderr().is_terminal();
+            let table = crate::compare::compare(&specs, &set, registry, &dir, progress)?;
+            writeln!(out, "{table}\nwrote {}", dir.display()).map_err(|e| e.to_string())
+        }
+        Command::Check { spec, set } => {
+            let loaded = load_spec(&spec, &set).map_err(|e| e.to_string())?;
+            let controller = Controller::new(&loaded, registry).map_err(|e| e.to_string())?;
+            crate::scenario::WrenchInput::new(&loaded).map_err(|e| e.to_string())?;
+            let stages = controller.stack().stages();
+            let tasks: usize = stages.iter().map(|s| s.constraints().len()).sum();
+            writeln!(
+                out,
+                "{}: ok ({} stages, {} tasks, {} velocities, backend {})",
+                spec.display(),
+                stages.len(),
+                tasks,
+                controller.world().width(),
+                controller.backend_name()
+            )
+            .map_err(|e| e.to_string())
+        }
         Command::Kinematics {
             robot,
             urdf,
@@ -140,6 +233,44 @@ fn solve_qp(path: &PathBuf, solver: &str, out: &mut dyn Write) -> Result<(), Str
     };
     let json = serde_json::to_string(&output).map_err(|e| e.to_string())?;
     writeln!(out, "{json}").map_err(|e| e.to_string())
+}
+
+fn print_summary(out: &mut dyn Write, s: &Summary, dir: &std::path::Path) -> std::io::Result<()> {
+    writeln!(
+        out,
+        "{}: {} ticks at {} Hz with {}",
+        s.spec,
+        s.ticks,
+        1.0 / s.dt,
+        s.solver
+    )?;
+    writeln!(
+        out,
+        "  dual-arm manipulability (12): 6-D mean {:.4e} (std {:.2e}), 3-D mean {:.4e} (std {:.2e})",
+        s.dual_arm_manipulability.mean,
+        s.dual_arm_manipulability.std,
+        s.dual_arm_manipulability_translational.mean,
+        s.dual_arm_manipulability_translational.std
+    )?;
+    writeln!(
+        out,
+        "  closed-loop error: {:.2e} m, {:.2e} rad; base disagreement mean {:.2e}; soft-limit violations {}; failed ticks {}",
+        s.closed_loop_error.translation_max,
+        s.closed_loop_error.rotation_max,
+        s.base_command_disagreement.mean,
+        s.joint_limit_violations,
+        s.failed_ticks
+    )?;
+    writeln!(
+        out,
+        "  tick time: p50 {:.0} µs, p99 {:.0} µs",
+        s.tick_time_us.p50, s.tick_time_us.p99
+    )?;
+    writeln!(
+        out,
+        "wrote {0}/timeseries.csv, {0}/summary.json and plots {0}/fig3_velocity_norms, fig4_manipulability, fig5_constraints (.png, .svg)",
+        dir.display()
+    )
 }
 
 fn read_config(path: &PathBuf) -> Result<HashMap<String, f64>, String> {

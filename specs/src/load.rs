@@ -1,0 +1,260 @@
+//! Reading a spec file: RON parsing, `--set PATH=VALUE` overrides, and
+//! errors that point at the file, line and column with what to write instead.
+
+use crate::spec::Spec;
+use qpstack_core::error::closest_names;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// A mistake in a spec, located in its file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SpecError {
+    /// The spec file.
+    pub file: PathBuf,
+    /// 1-based line (0 when the mistake has no place in the file).
+    pub line: usize,
+    /// 1-based column.
+    pub column: usize,
+    /// What is wrong.
+    pub message: String,
+    /// What to write instead, when known.
+    pub help: Option<String>,
+}
+
+impl fmt::Display for SpecError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.line > 0 {
+            write!(
+                f,
+                "{}:{}:{}: {}",
+                self.file.display(),
+                self.line,
+                self.column,
+                self.message
+            )?;
+        } else {
+            write!(f, "{}: {}", self.file.display(), self.message)?;
+        }
+        if let Some(h) = &self.help {
+            write!(f, "\n  help: {h}")?;
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for SpecError {}
+
+/// A parsed spec with where it came from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoadedSpec {
+    /// The spec.
+    pub spec: Spec,
+    /// The file.
+    pub path: PathBuf,
+    /// Its text (to locate later mistakes).
+    pub source: String,
+}
+
+impl LoadedSpec {
+    /// The folder relative paths in the spec resolve against.
+    pub fn dir(&self) -> &Path {
+        self.path.parent().unwrap_or(Path::new("."))
+    }
+
+    /// A path from the spec, resolved against its folder.
+    pub fn resolve(&self, relative: &str) -> PathBuf {
+        self.dir().join(relative)
+    }
+
+    /// An error about `needle` (a name or a `field:` as written in the
+    /// file), located at its first occurrence.
+    pub fn error(&self, needle: &str, message: String, help: Option<String>) -> SpecError {
+        let (line, column) = locate(&self.source, needle);
+        SpecError {
+            file: self.path.clone(),
+            line,
+            column,
+            message,
+            help,
+        }
+    }
+
+    /// An error about the misspelt name `name`, suggesting the closest of `valid`.
+    pub fn unknown<'a>(
+        &self,
+        what: &str,
+        name: &str,
+        valid: impl IntoIterator<Item = &'a str> + Clone,
+    ) -> SpecError {
+        let closest = closest_names(name, valid.clone());
+        let help = match closest.first() {
+            Some(c) => Some(format!("write `\"{c}\"` instead")),
+            None => {
+                let all: Vec<&str> = valid.into_iter().collect();
+                Some(format!("valid names: {}", all.join(", ")))
+            }
+        };
+        self.error(
+            &format!("\"{name}\""),
+            format!("unknown {what} `{name}`"),
+            help,
+        )
+    }
+}
+
+/// 1-based line and column of the first `needle` in `source` ((0, 0) if absent).
+fn locate(source: &str, needle: &str) -> (usize, usize) {
+    let Some(at) = source.find(needle) else {
+        return (0, 0);
+    };
+    let before = &source[..at];
+    let line = before.matches('\n').count() + 1;
+    let column = before.chars().rev().take_while(|c| *c != '\n').count() + 1;
+    (line, column)
+}
+
+/// Reads and parses `path`, then applies `overrides` (`PATH=VALUE`, e.g.
+/// `scenario.duration=5` or `stages.vkc.tasks.admittance.weight=10`).
+pub fn load_spec(path: &Path, overrides: &[String]) -> Result<LoadedSpec, SpecError> {
+    let plain = |message: String, help: Option<String>| SpecError {
+        file: path.to_path_buf(),
+        line: 0,
+        column: 0,
+        message,
+        help,
+    };
+    let source = std::fs::read_to_string(path)
+        .map_err(|e| plain(format!("cannot read the spec: {e}"), None))?;
+    // `implicit_some`: an optional field is written as its value, `weight: 1e4`.
+    let options =
+        ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME);
+    let mut spec: Spec = options.from_str(&source).map_err(|e| {
+        let (message, help) = explain(&e.code);
+        SpecError {
+            file: path.to_path_buf(),
+            line: e.position.line,
+            column: e.position.col,
+            message,
+            help,
+        }
+    })?;
+    for o in overrides {
+        spec = apply_override(spec, o).map_err(|(m, h)| plain(format!("--set {o}: {m}"), h))?;
+    }
+    Ok(LoadedSpec {
+        spec,
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// A RON error's message and, for a misspelt name, the closest valid one.
+fn explain(code: &ron::Error) -> (String, Option<String>) {
+    let suggest = |found: &str, expected: &[&str], what: &str| {
+        let closest = closest_names(found, expected.iter().copied());
+        let help = match closest.first() {
+            Some(c) => format!("write `{c}` instead"),
+            None => format!("expected one of: {}", expected.join(", ")),
+        };
+        (format!("unknown {what} `{found}`"), Some(help))
+    };
+    match code {
+        ron::Error::NoSuchStructField {
+            expected, found, ..
+        } => suggest(found, expected, "field"),
+        ron::Error::NoSuchEnumVariant {
+            expected, found, ..
+        } => suggest(found, expected, "kind"),
+        ron::Error::MissingStructField { field, outer } => (
+            format!(
+                "missing field `{field}`{}",
+                outer
+                    .as_ref()
+                    .map(|o| format!(" in `{o}`"))
+                    .unwrap_or_default()
+            ),
+            Some(format!("add `{field}: ...`")),
+        ),
+        other => (other.to_string(), None),
+    }
+}
+
+type OverrideError = (String, Option<String>);
+
+fn apply_override(spec: Spec, assignment: &str) -> Result<Spec, OverrideError> {
+    let (path, value) = assignment
+        .split_once('=')
+        .ok_or(("expected PATH=VALUE".to_string(), None))?;
+    let value: ron::Value = ron::from_str(value)
+        .map_err(|e| (format!("`{value}` is not a RON value: {}", e.code), None))?;
+    let value = serde_json::to_value(value).map_err(|e| (e.to_string(), None))?;
+    let mut tree = serde_json::to_value(&spec).map_err(|e| (e.to_string(), None))?;
+    let mut at = &mut tree;
+    for key in path.split('.') {
+        at = step(at, key)?;
+    }
+    *at = value;
+    serde_json::from_value(tree).map_err(|e| (format!("the new value does not fit: {e}"), None))
+}
+
+/// One path step: an object key (descending through enum variants on the
+/// way), an array index, or the `name` of an array element.
+fn step<'a>(
+    at: &'a mut serde_json::Value,
+    key: &str,
+) -> Result<&'a mut serde_json::Value, OverrideError> {
+    use serde_json::Value;
+    // An externally tagged enum variant, {"Variant": {...}}, is passed through.
+    let variant = matches!(&*at, Value::Object(m)
+        if m.len() == 1 && !m.contains_key(key) && m.values().all(Value::is_object));
+    if variant {
+        if let Value::Object(m) = at {
+            if let Some(inner) = m.values_mut().next() {
+                return step(inner, key);
+            }
+        }
+        return Err((format!("no field `{key}`"), None));
+    }
+    match at {
+        Value::Object(map) => {
+            let keys: Vec<String> = map.keys().cloned().collect();
+            map.get_mut(key).ok_or_else(|| {
+                let c = closest_names(key, keys.iter().map(String::as_str));
+                (
+                    format!("no field `{key}`"),
+                    Some(c.first().map_or_else(
+                        || format!("fields here: {}", keys.join(", ")),
+                        |c| format!("write `{c}` instead"),
+                    )),
+                )
+            })
+        }
+        Value::Array(items) => {
+            if let Ok(i) = key.parse::<usize>() {
+                let n = items.len();
+                return items
+                    .get_mut(i)
+                    .ok_or((format!("index {i} is past the end ({n} entries)"), None));
+            }
+            let names: Vec<String> = items
+                .iter()
+                .filter_map(|v| v.get("name").and_then(Value::as_str).map(String::from))
+                .collect();
+            let pos = names.iter().position(|n| n == key);
+            match pos {
+                Some(p) => Ok(&mut items[p]),
+                None => {
+                    let c = closest_names(key, names.iter().map(String::as_str));
+                    Err((
+                        format!("no entry named `{key}`"),
+                        Some(c.first().map_or_else(
+                            || format!("names here: {}", names.join(", ")),
+                            |c| format!("write `{c}` instead"),
+                        )),
+                    ))
+                }
+            }
+        }
+        _ => Err((format!("`{key}`: this value has no fields"), None)),
+    }
+}

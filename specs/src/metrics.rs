@@ -1,0 +1,201 @@
+//! What a run records per tick: the paper's measures (9), (12) and Fig. 3's
+//! `‖J_i q̇_i‖`, the closed-loop error, limits and timings.
+//!
+//! # Dual-arm manipulability (12)
+//! Arm `i`'s velocity-manipulability ellipsoid in `F_v` is
+//! `E_i = {J_v,i q̇ : ‖q̇‖ ≤ 1} = {x : xᵀ M_i⁻¹ x ≤ 1}`, `M_i = J_v,i J_v,iᵀ`,
+//! where `J_v,i` maps arm `i`'s joint velocities to the twist of `F_v`
+//! carried by gripper `i`, in `F_v`'s axes (rigid-body consistent, so both
+//! ellipsoids live in one space). (12) is the volume of `E₁ ∩ E₂`, which has
+//! no closed form; it is estimated with a fixed set of points uniform in the
+//! unit ball, mapped into the smaller-volume ellipsoid, and counted inside
+//! the other: `vol(E₁ ∩ E₂)/vol(B) = √det M_s · (fraction inside)`. It is in
+//! the units of (9), and equals (9) when the two ellipsoids coincide. The 6-D
+//! version mixes m/s and rad/s; the 3-D one uses the translational rows.
+
+use crate::build::Grasp;
+use nalgebra::{DMatrix, DVector};
+use qpstack_core::jacobian::{JacobianKind, JointGroup, Manipulability};
+use qpstack_core::spatial::{rotation_log, Pose};
+use qpstack_core::tree::Motion;
+use qpstack_core::{Frame, KinematicTree, LinkId, World};
+use qpstack_tasks::carried_midpoints;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Points uniform in the `dim`-dimensional unit ball (seeded, so every run
+/// and every method uses the same ones).
+pub fn ball_samples(dim: usize, count: usize) -> Vec<DVector<f64>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    (0..count)
+        .map(|_| {
+            // Box–Muller normals give a uniform direction; r = u^(1/d) a uniform radius.
+            let g = DVector::from_fn(dim, |_, _| {
+                let (u1, u2): (f64, f64) = (rng.gen_range(f64::EPSILON..1.0), rng.gen());
+                (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+            });
+            let r = rng.gen::<f64>().powf(1.0 / dim as f64);
+            g.normalize() * r
+        })
+        .collect()
+}
+
+/// `vol(E₁ ∩ E₂) / vol(unit ball)` for `E_i = {x : xᵀM_i⁻¹x ≤ 1}`, estimated
+/// with `samples` (see the module docs). 0 if either ellipsoid is flat.
+pub fn ellipsoid_intersection(
+    m1: &DMatrix<f64>,
+    m2: &DMatrix<f64>,
+    samples: &[DVector<f64>],
+) -> f64 {
+    let (Some(c1), Some(c2)) = (m1.clone().cholesky(), m2.clone().cholesky()) else {
+        return 0.0;
+    };
+    let (v1, v2) = (c1.determinant().sqrt(), c2.determinant().sqrt());
+    let (small, large, volume) = if v1 <= v2 {
+        (&c1, &c2, v1)
+    } else {
+        (&c2, &c1, v2)
+    };
+    let l = small.l();
+    let inside = samples
+        .iter()
+        .filter(|u| {
+            let x = &l * *u;
+            // xᵀ M⁻¹ x = ‖L⁻¹x‖² with M = LLᵀ.
+            large
+                .l()
+                .solve_lower_triangular(&x)
+                .is_some_and(|y| y.norm_squared() <= 1.0)
+        })
+        .count();
+    volume * inside as f64 / samples.len() as f64
+}
+
+/// The robot variables between `reference` and `tip` (the arm), in root-to-tip order.
+pub fn arm_columns(tree: &KinematicTree, reference: LinkId, tip: LinkId) -> Vec<usize> {
+    let above = &tree.links()[reference.0].support;
+    tree.links()[tip.0]
+        .support
+        .iter()
+        .filter(|j| !above.contains(j))
+        .filter_map(|&j| match tree.joints()[j].motion {
+            Motion::Variable { index, .. } => Some(index),
+            Motion::Fixed => None,
+        })
+        .collect()
+}
+
+/// One tick's dual-arm measures.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmMeasures {
+    /// (9) of arm 1 in the reference frame.
+    pub left: f64,
+    /// (9) of arm 2.
+    pub right: f64,
+    /// (12), 6-D.
+    pub dual: f64,
+    /// (12), translational rows.
+    pub dual_translational: f64,
+    /// `‖J₁q̇₁‖` with Murray's spatial twist in the reference frame.
+    pub left_speed_spatial: f64,
+    /// `‖J₂q̇₂‖`, spatial.
+    pub right_speed_spatial: f64,
+    /// `‖J₁q̇₁‖` with the gripper origin's own velocity.
+    pub left_speed_origin: f64,
+    /// `‖J₂q̇₂‖`, origin.
+    pub right_speed_origin: f64,
+    /// Closed-loop translation error from the start (m).
+    pub closed_loop_translation: f64,
+    /// Closed-loop rotation error from the start (rad).
+    pub closed_loop_rotation: f64,
+}
+
+/// The dual-arm measures of a grasp, set up once per run.
+pub struct DualArm {
+    grasp: Grasp,
+    arms: [JointGroup; 2],
+    carried: [Frame; 2],
+    start: Pose,
+    samples6: Vec<DVector<f64>>,
+    samples3: Vec<DVector<f64>>,
+}
+
+impl DualArm {
+    /// Measures of `grasp` on `world` (its start is the closed loop's reference).
+    pub fn new(world: &World, grasp: Grasp) -> Self {
+        let tree = world.state.tree();
+        let group = |e: LinkId, name: &str| {
+            // Variables of the tree form a valid group.
+            JointGroup::from_variables(tree, name, arm_columns(tree, grasp.reference, e))
+                .unwrap_or_else(|e| unreachable!("{e}"))
+        };
+        Self {
+            grasp,
+            arms: [group(grasp.e1, "arm 1"), group(grasp.e2, "arm 2")],
+            carried: carried_midpoints(world, grasp.e1, grasp.e2),
+            start: world.state.relative_pose(grasp.e1, grasp.e2),
+            samples6: ball_samples(6, 4096),
+            samples3: ball_samples(3, 4096),
+        }
+    }
+
+    /// The measures at `world` with velocities `v` (world width).
+    pub fn measure(&self, world: &World, v: &DVector<f64>) -> ArmMeasures {
+        let s = &world.state;
+        let g = &self.grasp;
+        let tips = [g.e1, g.e2];
+        let mut manip = [0.0; 2];
+        let mut spatial = [0.0; 2];
+        let mut origin = [0.0; 2];
+        let mut ellipsoids6 = Vec::new();
+        let mut ellipsoids3 = Vec::new();
+        for i in 0..2 {
+            let arm = &self.arms[i];
+            let qd = arm.gather(v.as_slice());
+            let js = s.jacobian(tips[i], g.reference, JacobianKind::Spatial, arm);
+            manip[i] = Manipulability::of_rows(&js, &[], 0..6).value;
+            spatial[i] = (&js * &qd).norm();
+            let jo = s.jacobian(tips[i], g.reference, JacobianKind::OriginAligned, arm);
+            origin[i] = (jo * &qd).norm();
+            // The carried F_v point, in F_v's axes.
+            let jv = world
+                .jacobian(&self.carried[i], g.reference)
+                .map(|j| j.select_columns(arm.variables()))
+                .unwrap_or_else(|_| nalgebra::Matrix6xX::zeros(arm.len()));
+            let r = world
+                .pose(&self.carried[i], g.reference)
+                .map(|p| p.rotation.inverse())
+                .unwrap_or_default();
+            let mut local = DMatrix::from_column_slice(6, jv.ncols(), jv.as_slice());
+            for c in 0..jv.ncols() {
+                local
+                    .fixed_view_mut::<3, 1>(0, c)
+                    .copy_from(&(r * jv.fixed_view::<3, 1>(0, c)));
+                local
+                    .fixed_view_mut::<3, 1>(3, c)
+                    .copy_from(&(r * jv.fixed_view::<3, 1>(3, c)));
+            }
+            ellipsoids6.push(&local * local.transpose());
+            let t = local.rows(0, 3).into_owned();
+            ellipsoids3.push(&t * t.transpose());
+        }
+        let now = s.relative_pose(g.e1, g.e2);
+        ArmMeasures {
+            left: manip[0],
+            right: manip[1],
+            dual: ellipsoid_intersection(&ellipsoids6[0], &ellipsoids6[1], &self.samples6),
+            dual_translational: ellipsoid_intersection(
+                &ellipsoids3[0],
+                &ellipsoids3[1],
+                &self.samples3,
+            ),
+            left_speed_spatial: spatial[0],
+            right_speed_spatial: spatial[1],
+            left_speed_origin: origin[0],
+            right_speed_origin: origin[1],
+            closed_loop_translation: (now.translation - self.start.translation).norm(),
+            closed_loop_rotation: rotation_log(&(self.start.rotation.inverse() * now.rotation))
+                .norm(),
+        }
+    }
+}

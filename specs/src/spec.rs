@@ -1,0 +1,421 @@
+//! The RON spec format: plain serde data, every struct closed to unknown
+//! fields. `specs/README.md` documents each field with `pr2_vkc.ron` as the
+//! worked example; [`crate::build`] maps a spec onto core and tasks.
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// A whole spec file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Spec {
+    /// A short name for reports.
+    pub name: String,
+    /// What the spec is for.
+    #[serde(default)]
+    pub description: String,
+    /// The robot.
+    pub robot: RobotSpec,
+    /// Named frames: alias → link name.
+    #[serde(default)]
+    pub frames: BTreeMap<String, String>,
+    /// Named joint groups: name → joint names.
+    #[serde(default)]
+    pub groups: BTreeMap<String, Vec<String>>,
+    /// The two grippers holding one object (for `F_v`, carried frames, closed loops).
+    #[serde(default)]
+    pub grasp: Option<GraspSpec>,
+    /// Virtual kinematic chains.
+    #[serde(default)]
+    pub virtual_chains: Vec<VirtualChainSpec>,
+    /// The stages, solved in this order.
+    pub stages: Vec<StageSpec>,
+    /// The QP backend.
+    #[serde(default)]
+    pub solver: SolverSpec,
+    /// What to simulate.
+    pub scenario: ScenarioSpec,
+}
+
+/// The robot model and its start.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotSpec {
+    /// A shipped robot (`"pr2"`) …
+    #[serde(default)]
+    pub model: Option<String>,
+    /// … or a URDF file (relative to the spec's folder).
+    #[serde(default)]
+    pub urdf: Option<String>,
+    /// Add `base_x`, `base_y`, `base_yaw` above the root (default true).
+    #[serde(default = "yes")]
+    pub mobile_base: bool,
+    /// Joints held fixed: name → value.
+    #[serde(default)]
+    pub locked: BTreeMap<String, f64>,
+    /// Initial joint values: name → value (others 0).
+    #[serde(default)]
+    pub initial: BTreeMap<String, f64>,
+}
+
+/// The grasp: two gripper frames and the frame closed loops are written in.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GraspSpec {
+    /// Gripper 1 (`e₁`, the master in master-slave).
+    pub left: String,
+    /// Gripper 2 (`e₂`).
+    pub right: String,
+    /// The frame of (2), (3) and (8) (the torso).
+    pub reference: String,
+}
+
+/// A virtual chain.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VirtualChainSpec {
+    /// Its name (a stage variable).
+    pub name: String,
+    /// The frame it starts from.
+    pub attach: String,
+    /// Follow the grasp's `F_v`: start there and re-synchronise `χ` by the
+    /// closed-form inverse kinematics every tick (default true).
+    #[serde(default = "yes")]
+    pub follow_grasp: bool,
+    /// Velocity limit of every virtual joint (default none).
+    #[serde(default)]
+    pub velocity_limit: Option<f64>,
+}
+
+/// One stage (one QP).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StageSpec {
+    /// Its name.
+    pub name: String,
+    /// Joint groups and virtual chains solved here.
+    pub variables: Vec<String>,
+    /// Constraints.
+    #[serde(default)]
+    pub tasks: Vec<TaskSpec>,
+    /// Objectives.
+    #[serde(default)]
+    pub objectives: Vec<ObjectiveSpec>,
+    /// Hard velocity bounds at this fraction of the joint limits (default 1; `None` for none).
+    #[serde(default = "one")]
+    pub velocity_limits: Option<f64>,
+}
+
+/// A task held to the constraint rule of Sec. IV-D.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskSpec {
+    /// Its name (unique in the stage).
+    pub name: String,
+    /// The task function.
+    pub kind: TaskKind,
+    /// Gain `k` (default 1).
+    #[serde(default = "one_f")]
+    pub gain: f64,
+    /// Margin `m` of an inequality (default 0).
+    #[serde(default)]
+    pub margin: f64,
+    /// Slack weight `w`; `None` for a hard constraint (default).
+    #[serde(default)]
+    pub weight: Option<f64>,
+    /// Feed `−∂γ/∂t` forward (default true).
+    #[serde(default = "yes")]
+    pub feed_forward: bool,
+    /// Priority level, 0 highest (default 0).
+    #[serde(default)]
+    pub level: usize,
+    /// Override the relation (only custom tasks need it).
+    #[serde(default)]
+    pub relation: Option<RelationSpec>,
+    /// Override the desired value (only custom tasks need it).
+    #[serde(default)]
+    pub desired: Option<Vec<f64>>,
+}
+
+/// `⋈`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum RelationSpec {
+    /// `=`.
+    Equal,
+    /// `≤`.
+    AtMost,
+    /// `≥`.
+    AtLeast,
+}
+
+/// A frame a task refers to.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum FrameSpec {
+    /// A named frame or link.
+    Link(String),
+    /// The end frame of a virtual chain.
+    VirtualTip(String),
+    /// `F_v` as carried by this gripper of the grasp.
+    Carried(String),
+}
+
+/// Which rows of a pose error.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub enum PartSpec {
+    /// 6 rows.
+    #[default]
+    Pose,
+    /// 3 rows.
+    Position,
+    /// 3 rows.
+    Orientation,
+}
+
+/// Three numbers, written `[x, y, z]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct Xyz(#[serde(deserialize_with = "fixed::deserialize")] pub [f64; 3]);
+
+/// What a tracked frame follows.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TargetSpec {
+    /// Start position in the reference frame; default: the frame's initial pose.
+    #[serde(default)]
+    pub position: Option<Xyz>,
+    /// Start orientation (roll, pitch, yaw, as URDF's rpy); default: the frame's initial one.
+    #[serde(default)]
+    pub rpy: Option<Xyz>,
+    /// Constant velocity `[v; ω]` in the reference frame (default 0).
+    #[serde(default = "zeros6", deserialize_with = "fixed::deserialize")]
+    pub velocity: [f64; 6],
+}
+
+/// The task library, by name.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum TaskKind {
+    /// A frame follows a fixed or moving target.
+    Track {
+        /// The frame.
+        frame: FrameSpec,
+        /// The target.
+        target: TargetSpec,
+        /// Rows.
+        #[serde(default)]
+        part: PartSpec,
+        /// The frame it is expressed in (default: the world).
+        #[serde(default)]
+        reference: Option<String>,
+    },
+    /// (4)/(5)/(6)/(7): `frame` moves with `D⁻¹ h` in the world.
+    Admittance {
+        /// The frame (`VirtualTip` for (7), `Carried` for (5), (6)).
+        frame: FrameSpec,
+        /// `diag(D)`.
+        #[serde(deserialize_with = "fixed::deserialize")]
+        damping: [f64; 6],
+    },
+    /// (2) on the grasp.
+    ClosedLoopOrientation,
+    /// (3) on the grasp.
+    ClosedLoopTranslation,
+    /// (8): the gripper follows the virtual chain.
+    Coordination {
+        /// The gripper (a frame of the grasp).
+        gripper: String,
+        /// The chain.
+        chain: String,
+    },
+    /// (10): `‖p − p_o‖² ≥ r²`.
+    Obstacle {
+        /// The frame kept out (the base).
+        frame: String,
+        /// Obstacle position in the world.
+        #[serde(deserialize_with = "fixed::deserialize")]
+        position: [f64; 3],
+        /// Keep-out radius.
+        radius: f64,
+        /// Measure in the floor plane (default true).
+        #[serde(default = "yes")]
+        planar: bool,
+    },
+    /// (11): `z ≤ max`.
+    Height {
+        /// The frame.
+        frame: FrameSpec,
+        /// The limit.
+        max: f64,
+        /// The frame z is measured in (default: the world).
+        #[serde(default)]
+        reference: Option<String>,
+    },
+    /// Position limits of the stage's variables as velocity dampers.
+    JointLimits {
+        /// Use the soft (safety controller) limits (default true).
+        #[serde(default = "yes")]
+        soft: bool,
+    },
+    /// The stage's robot joints towards a rest pose (default: the initial one).
+    Posture {
+        /// Rest values in variable order (default: the initial configuration).
+        #[serde(default)]
+        reference: Option<Vec<f64>>,
+    },
+    /// A task registered in code under `name`, with its own parameters.
+    Custom {
+        /// The registered name.
+        name: String,
+        /// Its parameters, given to the registered constructor.
+        #[serde(default = "unit")]
+        params: ron::Value,
+    },
+}
+
+/// An objective.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum ObjectiveSpec {
+    /// `½ w ‖ẋ‖²` over the given variables (default: all of the stage's).
+    Regularisation {
+        /// `w`.
+        weight: f64,
+        /// Groups or chains (default: the stage's variables).
+        #[serde(default)]
+        variables: Option<Vec<String>>,
+    },
+    /// Maximise (9).
+    Manipulability {
+        /// Whose Jacobian.
+        of: ManipulabilitySpec,
+        /// `w`.
+        weight: f64,
+        /// Only the translational rows (default false).
+        #[serde(default)]
+        translational: bool,
+    },
+}
+
+/// Whose manipulability.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum ManipulabilitySpec {
+    /// An arm: gripper frame and joint group, in the grasp's reference frame.
+    Arm {
+        /// The gripper.
+        gripper: String,
+        /// The arm's joint group.
+        group: String,
+    },
+    /// A virtual chain's `J_tv`.
+    VirtualChain(String),
+}
+
+/// The backend.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverSpec {
+    /// `clarabel` or `osqp`.
+    #[serde(default = "clarabel")]
+    pub backend: String,
+}
+
+impl Default for SolverSpec {
+    fn default() -> Self {
+        Self {
+            backend: clarabel(),
+        }
+    }
+}
+
+/// What to simulate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioSpec {
+    /// Tick rate in Hz (default 200, as the paper).
+    #[serde(default = "rate")]
+    pub rate: f64,
+    /// Duration in seconds.
+    pub duration: f64,
+    /// The external wrench `h^v`, in `F_v` (default none).
+    #[serde(default)]
+    pub wrench: Vec<WrenchSpec>,
+}
+
+/// A wrench input; several add up.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum WrenchSpec {
+    /// `a_i sin(2π t / T_i + φ_i)` per axis (a period of 0 leaves the axis at 0).
+    Sinusoid {
+        /// Amplitudes (N, N·m).
+        #[serde(deserialize_with = "fixed::deserialize")]
+        amplitude: [f64; 6],
+        /// Periods (s).
+        #[serde(deserialize_with = "fixed::deserialize")]
+        period: [f64; 6],
+        /// Phases (rad, default 0).
+        #[serde(default = "zeros6", deserialize_with = "fixed::deserialize")]
+        phase: [f64; 6],
+    },
+    /// `value` from time `at` on.
+    Step {
+        /// Start time.
+        at: f64,
+        /// The wrench.
+        #[serde(deserialize_with = "fixed::deserialize")]
+        value: [f64; 6],
+    },
+    /// From 0 at `start` linearly to `value` at `end`, then held.
+    Ramp {
+        /// Start time.
+        start: f64,
+        /// End time.
+        end: f64,
+        /// The final wrench.
+        #[serde(deserialize_with = "fixed::deserialize")]
+        value: [f64; 6],
+    },
+    /// Measured wrenches: CSV with header `t,fx,fy,fz,tx,ty,tz` (relative to
+    /// the spec's folder), linearly interpolated, held after the last row.
+    Csv(String),
+}
+
+/// Reads `[a, b, …]` (a RON list) into a fixed-size array, with a clear
+/// error for the wrong count.
+mod fixed {
+    use serde::{de::Error, Deserialize, Deserializer};
+
+    pub fn deserialize<'de, D: Deserializer<'de>, const N: usize>(
+        d: D,
+    ) -> Result<[f64; N], D::Error> {
+        let v = Vec::<f64>::deserialize(d)?;
+        let n = v.len();
+        v.try_into()
+            .map_err(|_| D::Error::custom(format!("expected a list of {N} numbers, got {n}")))
+    }
+}
+
+fn zeros6() -> [f64; 6] {
+    [0.0; 6]
+}
+
+fn yes() -> bool {
+    true
+}
+fn one() -> Option<f64> {
+    Some(1.0)
+}
+fn one_f() -> f64 {
+    1.0
+}
+fn rate() -> f64 {
+    200.0
+}
+fn clarabel() -> String {
+    "clarabel".into()
+}
+fn unit() -> ron::Value {
+    ron::Value::Unit
+}
