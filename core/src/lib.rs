@@ -36,7 +36,8 @@ pub use jacobian::{JacobianKind, JointGroup, Manipulability};
 pub use qp::{QpError, QpProblem, QpSolution, QpSolver, QpStatus, SolveError};
 pub use spatial::{Pose, Twist, Wrench};
 pub use stage::{
-    Constraint, Stack, StackResult, Stage, StageError, StageQp, StageResult, TaskReport, Variables,
+    Constraint, LevelQp, Stack, StackResult, Stage, StageError, StageQp, StageResult, TaskReport,
+    Variables,
 };
 pub use state::KinematicState;
 pub use task::{Context, Inputs, Objective, Task, TaskError};

@@ -16,7 +16,9 @@
 //! Strict priorities: levels are solved lexicographically, highest (level
 //! 0) first. Each level minimises only its own slacks; their optimal values
 //! are then held (the rows become `G_x x ⋈ b' − ν*`) while lower levels are
-//! optimised, and the objectives join at the last level.
+//! optimised. The objectives join at the last level, or from a level set
+//! with [`Stage::set_objective_level`] on (a level of its own below every
+//! task makes the tasks strictly more important than the objectives).
 
 use crate::constraint::{ConstraintRule, Relation};
 use crate::jacobian::JointGroup;
@@ -26,6 +28,10 @@ use crate::world::World;
 use nalgebra::{DMatrix, DVector};
 use std::time::Duration;
 use thiserror::Error;
+
+/// How far a held higher-priority equality may move while lower levels are
+/// optimised (the constraint accuracy every backend must meet).
+const HELD_TOLERANCE: f64 = 1e-7;
 
 /// A task held to a rule at a priority level.
 pub struct Constraint {
@@ -199,6 +205,8 @@ pub struct StageQp {
     pub bounds: Vec<(f64, f64)>,
     /// The priority levels present, highest first (`[0]` if none is soft).
     pub levels: Vec<usize>,
+    /// The objectives are part of the cost from this level on.
+    pub objective_level: usize,
 }
 
 impl StageQp {
@@ -207,15 +215,48 @@ impl StageQp {
         self.linear.len()
     }
 
-    /// The QP of level `levels[index]`: its own soft constraints as costs or
-    /// slack rows, higher levels held at `held` slacks (one entry per
-    /// constraint, `Some` for those already solved), hard rows and bounds
-    /// always, objectives only at the last level. Variables: the decision
-    /// vector, then one slack per soft inequality row of this level.
-    pub fn qp(&self, index: usize, held: &[Option<DVector<f64>>]) -> Result<QpProblem, QpError> {
+    /// The QP of level `levels[index]`, given the slacks `held` of the
+    /// constraints already solved (`Some` per solved constraint) and the
+    /// previous level's decision `previous`. Its own soft constraints are
+    /// costs or slack rows, hard rows and bounds are always there, the
+    /// objectives from the objective level on.
+    ///
+    /// Held soft equalities are eliminated rather than added as rows (a
+    /// closed loop and two coordinations are redundant, and an interior
+    /// point stalls on such thin sets): `x = x* + N z` with `N` a basis of
+    /// their null space, and the QP is over `z` (then the level's slacks).
+    /// Every other row of a lower level is widened by the accuracy rule
+    /// (1e-7), so `x*` stays feasible despite the backend's tolerance.
+    pub fn qp(
+        &self,
+        index: usize,
+        held: &[Option<DVector<f64>>],
+        previous: &DVector<f64>,
+    ) -> Result<LevelQp, QpError> {
         let level = self.levels[index];
-        let last = index + 1 == self.levels.len();
+        let with_objectives = level >= self.objective_level;
         let n = self.n();
+        let fixed: Vec<&Linearised> = self
+            .constraints
+            .iter()
+            .zip(held)
+            .filter(|(c, h)| c.is_equality() && c.weight.is_some() && h.is_some())
+            .map(|(c, _)| c)
+            .collect();
+        let (offset, basis) = if fixed.is_empty() {
+            (DVector::zeros(n), DMatrix::identity(n, n))
+        } else {
+            (previous.clone(), null_space(&fixed, n))
+        };
+        let widen = if index > 0 { HELD_TOLERANCE } else { 0.0 };
+        let band = |b: f64| {
+            if b.is_finite() {
+                widen * (1.0 + b.abs())
+            } else {
+                0.0
+            }
+        };
+        let k = basis.ncols();
         let own = |c: &Linearised| c.weight.is_some() && c.level == level;
         let slacks: usize = self
             .constraints
@@ -223,32 +264,37 @@ impl StageQp {
             .filter(|c| own(c) && !c.is_equality())
             .map(|c| c.value.len())
             .sum();
-        let width = n + slacks;
+        let width = k + slacks;
         let mut p = DMatrix::zeros(width, width);
         let mut q = DVector::zeros(width);
-        if last {
-            p.view_mut((0, 0), (n, n)).copy_from(&self.hessian);
-            q.rows_mut(0, n).copy_from(&self.linear);
+        if with_objectives {
+            p.view_mut((0, 0), (k, k))
+                .copy_from(&(basis.transpose() * &self.hessian * &basis));
+            q.rows_mut(0, k)
+                .copy_from(&(basis.transpose() * (&self.hessian * &offset + &self.linear)));
         }
         let mut rows: Vec<(DVector<f64>, f64, f64)> = Vec::new();
         for (i, &(lo, hi)) in self.bounds.iter().enumerate() {
             let mut r = DVector::zeros(width);
-            r[i] = 1.0;
-            rows.push((r, lo, hi));
+            r.rows_mut(0, k).copy_from(&basis.row(i).transpose());
+            let (lo, hi) = (lo - offset[i], hi - offset[i]);
+            rows.push((r, lo - band(lo), hi + band(hi)));
         }
-        let mut slack_at = n;
+        let mut slack_at = k;
         for (c, held) in self.constraints.iter().zip(held) {
+            let gn = &c.gradient * &basis;
+            let gx = &c.gradient * &offset;
             let (shift, with_slack) = match (c.weight, held) {
                 (None, _) => (None, false),
+                (Some(_), Some(_)) if c.is_equality() => continue,
                 (Some(_), Some(nu)) => (Some(nu), false),
                 (Some(w), None) if c.level == level => {
                     if c.is_equality() {
-                        // w‖Gx − b‖² = ½xᵀ(2wGᵀG)x − 2w bᵀG x + const.
-                        let g = &c.gradient;
-                        let mut pv = p.view_mut((0, 0), (n, n));
-                        pv += g.transpose() * g * (2.0 * w);
-                        let mut qv = q.rows_mut(0, n);
-                        qv -= g.transpose() * &c.lower * (2.0 * w);
+                        // w‖G(x* + Nz) − b‖² = ½zᵀ(2w(GN)ᵀGN)z − 2w(b − Gx*)ᵀGN z + const.
+                        let mut pv = p.view_mut((0, 0), (k, k));
+                        pv += gn.transpose() * &gn * (2.0 * w);
+                        let mut qv = q.rows_mut(0, k);
+                        qv -= gn.transpose() * (&c.lower - &gx) * (2.0 * w);
                         continue;
                     }
                     (None, true)
@@ -257,20 +303,61 @@ impl StageQp {
             };
             for r in 0..c.value.len() {
                 let mut row = DVector::zeros(width);
-                row.rows_mut(0, n).copy_from(&c.gradient.row(r).transpose());
+                row.rows_mut(0, k).copy_from(&gn.row(r).transpose());
                 if with_slack {
                     row[slack_at] = 1.0;
                     p[(slack_at, slack_at)] = 2.0 * c.weight.unwrap_or(0.0);
                     slack_at += 1;
                 }
                 let s = shift.map_or(0.0, |nu| nu[r]);
-                rows.push((row, c.lower[r] - s, c.upper[r] - s));
+                let (lo, hi) = (c.lower[r] - s - gx[r], c.upper[r] - s - gx[r]);
+                rows.push((row, lo - band(lo), hi + band(hi)));
             }
         }
         let a = DMatrix::from_fn(rows.len(), width, |i, j| rows[i].0[j]);
         let l = DVector::from_iterator(rows.len(), rows.iter().map(|r| r.1));
         let u = DVector::from_iterator(rows.len(), rows.iter().map(|r| r.2));
-        QpProblem::new(p, q, a, l, u)
+        Ok(LevelQp {
+            problem: QpProblem::new(p, q, a, l, u)?,
+            offset,
+            basis,
+        })
+    }
+}
+
+/// An orthonormal basis (columns) of the null space of the stacked rows of
+/// `fixed`, from the eigenvectors of `GᵀG` with eigenvalues below 1e-12 of
+/// the largest (singular values below 1e-6 of the largest).
+fn null_space(fixed: &[&Linearised], n: usize) -> DMatrix<f64> {
+    let mut gtg = DMatrix::zeros(n, n);
+    for c in fixed {
+        gtg += c.gradient.transpose() * &c.gradient;
+    }
+    let eig = gtg.symmetric_eigen();
+    let top = eig.eigenvalues.amax();
+    let keep: Vec<usize> = (0..n)
+        .filter(|&i| eig.eigenvalues[i] <= 1e-12 * top)
+        .collect();
+    eig.eigenvectors.select_columns(&keep)
+}
+
+/// One priority level's QP in reduced coordinates: the decision is
+/// `x = offset + basis · z`, with `z` the first `basis.ncols()` variables of
+/// `problem` (the level's slacks follow).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LevelQp {
+    /// The QP over `[z; ν]`.
+    pub problem: QpProblem,
+    /// `x*` of the level before (zero at the first level).
+    pub offset: DVector<f64>,
+    /// `N` (the identity at the first level).
+    pub basis: DMatrix<f64>,
+}
+
+impl LevelQp {
+    /// The decision `x` for a solution `[z; ν]` of the problem.
+    pub fn decision(&self, solution: &DVector<f64>) -> DVector<f64> {
+        &self.offset + &self.basis * solution.rows(0, self.basis.ncols())
     }
 }
 
@@ -304,8 +391,11 @@ pub struct StageResult {
     pub velocities: DVector<f64>,
     /// Per constraint, in the stage's order.
     pub tasks: Vec<TaskReport>,
-    /// The backend's answer per priority level.
+    /// The backend's answer per priority level solved.
     pub solutions: Vec<QpSolution>,
+    /// Set when a lower priority level failed and the stage kept the higher
+    /// levels' solution: which level, and why.
+    pub degraded: Option<String>,
 }
 
 impl StageResult {
@@ -327,6 +417,7 @@ pub struct Stage {
     constraints: Vec<Constraint>,
     objectives: Vec<Box<dyn Objective>>,
     bounds: Vec<(f64, f64)>,
+    objective_level: Option<usize>,
     solver: Box<dyn QpSolver>,
 }
 
@@ -371,6 +462,7 @@ impl Stage {
             constraints: Vec::new(),
             objectives: Vec::new(),
             bounds,
+            objective_level: None,
             solver,
         })
     }
@@ -412,6 +504,12 @@ impl Stage {
             let v = world.limits(c).velocity * scale;
             *b = (-v, v);
         }
+    }
+
+    /// Optimises the objectives from priority `level` on (default: only at
+    /// the last level of the soft tasks).
+    pub fn set_objective_level(&mut self, level: usize) {
+        self.objective_level = Some(level);
     }
 
     /// Replaces the backend (it starts cold).
@@ -498,11 +596,15 @@ impl Stage {
             .filter(|c| c.weight.is_some())
             .map(|c| c.level)
             .collect();
+        if let Some(l) = self.objective_level {
+            levels.push(l);
+        }
         levels.sort_unstable();
         levels.dedup();
         if levels.is_empty() {
             levels.push(0);
         }
+        let objective_level = self.objective_level.unwrap_or(levels[levels.len() - 1]);
         debug_assert_eq!(hessian.nrows(), n);
         Ok(StageQp {
             constraints,
@@ -510,6 +612,7 @@ impl Stage {
             linear,
             bounds: self.bounds.clone(),
             levels,
+            objective_level,
         })
     }
 
@@ -524,17 +627,35 @@ impl Stage {
         let mut held: Vec<Option<DVector<f64>>> = vec![None; built.constraints.len()];
         let mut solutions = Vec::with_capacity(built.levels.len());
         let mut x = DVector::zeros(n);
+        let mut degraded = None;
         for (index, &level) in built.levels.iter().enumerate() {
-            let qp = built.qp(index, &held).map_err(|source| StageError::Qp {
-                stage: self.name.clone(),
-                source,
-            })?;
-            let solution = self.solver.solve(&qp).map_err(|source| StageError::Solve {
-                stage: self.name.clone(),
-                level,
-                source,
-            })?;
-            x = solution.x.rows(0, n).into_owned();
+            let level_qp = built
+                .qp(index, &held, &x)
+                .map_err(|source| StageError::Qp {
+                    stage: self.name.clone(),
+                    source,
+                })?;
+            if level_qp.problem.n() == 0 {
+                // Higher levels pinned every variable: nothing left to choose.
+                continue;
+            }
+            let solution = match self.solver.solve(&level_qp.problem) {
+                Ok(s) => s,
+                // A lower level that fails keeps what the higher ones found:
+                // their tasks hold, only the lower goals go unoptimised.
+                Err(source) if index > 0 => {
+                    degraded = Some(format!("level {level}: {source}"));
+                    break;
+                }
+                Err(source) => {
+                    return Err(StageError::Solve {
+                        stage: self.name.clone(),
+                        level,
+                        source,
+                    })
+                }
+            };
+            x = level_qp.decision(&solution.x);
             for (c, h) in built.constraints.iter().zip(held.iter_mut()) {
                 if c.weight.is_some() && c.level == level {
                     *h = Some(c.slack(&x));
@@ -549,6 +670,7 @@ impl Stage {
             velocities: x,
             tasks,
             solutions,
+            degraded,
         })
     }
 }

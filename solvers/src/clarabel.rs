@@ -66,6 +66,9 @@ fn csc(m: &DMatrix<f64>, upper_only: bool) -> CscMatrix<f64> {
     CscMatrix::new(rows, cols, colptr, rowval, nzval)
 }
 
+/// The loosest tolerance a stalled solve is retried at.
+const LOOSEST: f64 = 1e-8;
+
 /// A row of Clarabel's `Ax + s = b`: (row of `A`, sign, `b` entry).
 type Row = (usize, f64, f64);
 
@@ -100,64 +103,65 @@ impl QpSolver for Clarabel {
         if !ineq.is_empty() {
             cones.push(SupportedConeT::NonnegativeConeT(ineq.len()));
         }
-        let s = &self.settings;
-        let settings = DefaultSettings {
-            tol_gap_abs: s.tol_gap,
-            tol_gap_rel: s.tol_gap,
-            tol_feas: s.tol_feas,
-            max_iter: s.max_iter,
-            verbose: false,
-            ..DefaultSettings::default()
-        };
         let failed = |reason: String| SolveError::Failed {
             backend: "clarabel",
             reason,
             problem: Box::new(qp.clone()),
         };
         let q: Vec<f64> = qp.q().iter().copied().collect();
-        let mut solver = DefaultSolver::new(
-            &csc(qp.p(), true),
-            &q,
-            &csc(&big_a, false),
-            &b,
-            &cones,
-            settings,
-        )
-        .map_err(|e| failed(format!("set-up: {e:?}")))?;
-        solver.solve();
-        let status = match solver.solution.status {
-            SolverStatus::Solved => QpStatus::Solved,
-            SolverStatus::AlmostSolved => QpStatus::AlmostSolved,
-            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
-                return Err(SolveError::Infeasible {
-                    backend: "clarabel",
-                    problem: Box::new(qp.clone()),
-                })
-            }
-            SolverStatus::DualInfeasible | SolverStatus::AlmostDualInfeasible => {
-                return Err(SolveError::Unbounded {
-                    backend: "clarabel",
-                    problem: Box::new(qp.clone()),
-                })
-            }
-            // Progress stalls near 1e-12 on badly scaled problems; the best
-            // iterate is kept if it is feasible to 1e-9 (checked below).
-            SolverStatus::InsufficientProgress => QpStatus::AlmostSolved,
-            other => return Err(failed(format!("{other:?}"))),
-        };
-        let x = DVector::from_vec(solver.solution.x.clone());
-        let violation = qp.violation(&x);
-        if status == QpStatus::AlmostSolved && (violation.is_nan() || violation > 1e-9) {
-            return Err(failed(format!(
-                "stalled with a constraint violated by {violation:e}"
-            )));
+        let (p, a) = (csc(qp.p(), true), csc(&big_a, false));
+        let s = &self.settings;
+        // Tight tolerances first; an interior point can stall short of them
+        // on degenerate problems (a singular P, redundant rows), and its
+        // stalled iterate can be far from the optimum. Then loosen, by 10×
+        // at a time down to 1e-8, and report `AlmostSolved`.
+        let mut tolerance = s.tol_gap.min(s.tol_feas);
+        let mut iterations = 0;
+        loop {
+            let settings = DefaultSettings {
+                tol_gap_abs: tolerance.max(s.tol_gap),
+                tol_gap_rel: tolerance.max(s.tol_gap),
+                tol_feas: tolerance.max(s.tol_feas),
+                max_iter: s.max_iter,
+                verbose: false,
+                ..DefaultSettings::default()
+            };
+            let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
+                .map_err(|e| failed(format!("set-up: {e:?}")))?;
+            solver.solve();
+            iterations += solver.info.iterations;
+            let tight = tolerance <= s.tol_gap.min(s.tol_feas);
+            let status = match solver.solution.status {
+                SolverStatus::Solved if tight => QpStatus::Solved,
+                SolverStatus::Solved | SolverStatus::AlmostSolved => QpStatus::AlmostSolved,
+                SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                    return Err(SolveError::Infeasible {
+                        backend: "clarabel",
+                        problem: Box::new(qp.clone()),
+                    })
+                }
+                SolverStatus::DualInfeasible | SolverStatus::AlmostDualInfeasible => {
+                    return Err(SolveError::Unbounded {
+                        backend: "clarabel",
+                        problem: Box::new(qp.clone()),
+                    })
+                }
+                SolverStatus::InsufficientProgress | SolverStatus::MaxIterations
+                    if tolerance < LOOSEST =>
+                {
+                    tolerance *= 10.0;
+                    continue;
+                }
+                other => return Err(failed(format!("{other:?}"))),
+            };
+            let x = DVector::from_vec(solver.solution.x.clone());
+            return Ok(QpSolution {
+                objective: qp.objective(&x),
+                x,
+                status,
+                iterations,
+                solve_time: start.elapsed(),
+            });
         }
-        Ok(QpSolution {
-            objective: qp.objective(&x),
-            x,
-            status,
-            iterations: solver.info.iterations,
-            solve_time: start.elapsed(),
-        })
     }
 }

@@ -11,6 +11,9 @@ use osqp::{CscMatrix, Problem, Settings, Status};
 use qpstack_core::{QpProblem, QpSolution, QpSolver, QpStatus, SolveError};
 use std::time::Instant;
 
+/// The loosest tolerance a solve that ran out of iterations continues at.
+const LOOSEST: f64 = 1e-7;
+
 /// OSQP's stand-in for an infinite bound.
 const OSQP_INFINITY: f64 = 1e30;
 
@@ -19,9 +22,9 @@ const OSQP_INFINITY: f64 = 1e30;
 /// off by whole rad/s while reporting success; the solution is polished.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OsqpSettings {
-    /// Absolute and relative tolerance (default `1e-10`).
+    /// Absolute and relative tolerance (default `1e-8`).
     pub eps: f64,
-    /// Iteration limit (default 200 000).
+    /// Iteration limit per attempt (default 50 000).
     pub max_iter: u32,
     /// Polish the solution by solving the active set exactly (default on).
     pub polish: bool,
@@ -30,8 +33,8 @@ pub struct OsqpSettings {
 impl Default for OsqpSettings {
     fn default() -> Self {
         Self {
-            eps: 1e-10,
-            max_iter: 200_000,
+            eps: 1e-8,
+            max_iter: 50_000,
             polish: true,
         }
     }
@@ -106,28 +109,50 @@ impl QpSolver for Osqp {
         let Some((problem, _, _)) = self.workspace.as_mut() else {
             unreachable!("the workspace was set up just above");
         };
-        let status = problem.solve();
-        let iterations = status.iter();
-        let (x, status) = match status {
-            Status::Solved(s) => (s.x().to_vec(), QpStatus::Solved),
-            Status::SolvedInaccurate(s) => (s.x().to_vec(), QpStatus::AlmostSolved),
-            Status::PrimalInfeasible(_) | Status::PrimalInfeasibleInaccurate(_) => {
-                return Err(SolveError::Infeasible {
-                    backend: "osqp",
-                    problem: Box::new(qp.clone()),
-                })
+        // On ill-conditioned problems ADMM may not reach the tight tolerance
+        // in the iteration limit: continue from where it stopped at 10×
+        // looser tolerances, down to 1e-7, and report `AlmostSolved`.
+        let tight = self.settings.eps;
+        let mut eps = tight;
+        let mut iterations = 0;
+        let outcome = loop {
+            let status = problem.solve();
+            iterations += status.iter();
+            match status {
+                Status::Solved(s) if eps == tight => break Ok((s.x().to_vec(), QpStatus::Solved)),
+                Status::Solved(s) | Status::SolvedInaccurate(s) => {
+                    break Ok((s.x().to_vec(), QpStatus::AlmostSolved))
+                }
+                Status::PrimalInfeasible(_) | Status::PrimalInfeasibleInaccurate(_) => {
+                    break Err(SolveError::Infeasible {
+                        backend: "osqp",
+                        problem: Box::new(qp.clone()),
+                    })
+                }
+                Status::DualInfeasible(_) | Status::DualInfeasibleInaccurate(_) => {
+                    break Err(SolveError::Unbounded {
+                        backend: "osqp",
+                        problem: Box::new(qp.clone()),
+                    })
+                }
+                Status::MaxIterationsReached(_) if eps < LOOSEST => {
+                    eps *= 10.0;
+                    problem.update_eps_abs(eps);
+                    problem.update_eps_rel(eps);
+                }
+                other => break Err(failed(format!("{other:?}"))),
             }
-            Status::DualInfeasible(_) | Status::DualInfeasibleInaccurate(_) => {
-                return Err(SolveError::Unbounded {
-                    backend: "osqp",
-                    problem: Box::new(qp.clone()),
-                })
-            }
-            other => {
-                let reason = format!("{other:?}");
+        };
+        if eps != tight {
+            problem.update_eps_abs(tight);
+            problem.update_eps_rel(tight);
+        }
+        let (x, status) = match outcome {
+            Ok(v) => v,
+            Err(e) => {
                 // A failed solve leaves no good warm start.
                 self.workspace = None;
-                return Err(failed(reason));
+                return Err(e);
             }
         };
         let x = DVector::from_vec(x);

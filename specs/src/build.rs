@@ -303,6 +303,9 @@ fn stage(
         positive(loaded, "velocity_limits", scale)?;
         stage.limit_velocities(world, scale);
     }
+    if let Some(l) = s.objective_level {
+        stage.set_objective_level(l);
+    }
     let columns = stage.columns().to_vec();
     for (i, t) in s.tasks.iter().enumerate() {
         if s.tasks[..i].iter().any(|o| o.name == t.name) {

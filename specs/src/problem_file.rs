@@ -3,10 +3,10 @@
 
 use nalgebra::{DMatrix, DVector};
 use qpstack_core::{QpError, QpProblem};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-#[derive(Deserialize)]
+#[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ProblemFile {
     #[serde(rename = "P")]
@@ -97,4 +97,26 @@ pub fn parse_problem(text: &str, origin: &str) -> Result<QpProblem, ProblemFileE
         origin: origin.to_string(),
         source,
     })
+}
+
+/// A problem as `PROBLEM.json` text (infinite bounds as `null`), so a stage's
+/// QP can be dumped and replayed with `qpstack solve-qp`.
+pub fn problem_to_json(qp: &QpProblem) -> String {
+    let rows = |m: &DMatrix<f64>| -> Vec<Vec<f64>> {
+        (0..m.nrows())
+            .map(|r| m.row(r).iter().copied().collect())
+            .collect()
+    };
+    let bound = |v: &DVector<f64>| -> Vec<Option<f64>> {
+        v.iter().map(|x| x.is_finite().then_some(*x)).collect()
+    };
+    let file = ProblemFile {
+        p: rows(qp.p()),
+        q: qp.q().iter().copied().collect(),
+        a: rows(qp.a()),
+        l: bound(qp.l()),
+        u: bound(qp.u()),
+    };
+    // Plain numbers and vectors always serialise.
+    serde_json::to_string(&file).unwrap_or_default()
 }

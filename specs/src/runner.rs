@@ -190,6 +190,8 @@ pub struct Summary {
     pub failed_ticks: usize,
     /// The first failure, if any.
     pub first_failure: Option<String>,
+    /// Ticks where a lower priority level failed and the higher levels' solution was sent.
+    pub degraded_ticks: usize,
     /// Whole-tick time.
     pub tick_time_us: Percentiles,
 }
@@ -272,6 +274,7 @@ pub fn run(
         "base_disagreement",
         "joint_limit_margin",
         "failed",
+        "degraded",
         "kinematics_us",
         "tick_us",
     ]
@@ -307,6 +310,7 @@ pub fn run(
         rows: Vec::with_capacity(ticks),
     };
     let (mut failed, mut first_failure, mut violations) = (0usize, None, 0usize);
+    let mut degraded = 0usize;
     let mut tick_us = Vec::with_capacity(ticks);
     let mut disagreement = Vec::with_capacity(ticks);
     let mut last_reports: Vec<Option<(f64, f64, f64)>> = vec![None; task_names.len()];
@@ -324,6 +328,9 @@ pub fn run(
             Err(e) => {
                 failed += 1;
                 first_failure.get_or_insert_with(|| format!("t = {t:.3} s: {e}"));
+                if let (Some(dir), true) = (out, failed <= 5) {
+                    dump_failure(dir, k, &e)?;
+                }
                 (DVector::zeros(width), None)
             }
         };
@@ -360,6 +367,11 @@ pub fn run(
         }
         row.push(margin);
         row.push(if tick.is_some() { 0.0 } else { 1.0 });
+        let is_degraded = tick
+            .as_ref()
+            .is_some_and(|t| t.stack.stages.iter().any(|s| s.degraded.is_some()));
+        degraded += usize::from(is_degraded);
+        row.push(if is_degraded { 1.0 } else { 0.0 });
         row.push(
             tick.as_ref()
                 .map_or(f64::NAN, |t| t.kinematics_time.as_secs_f64() * 1e6),
@@ -463,6 +475,7 @@ pub fn run(
         joint_limit_violations: violations,
         failed_ticks: failed,
         first_failure,
+        degraded_ticks: degraded,
         tick_time_us: Percentiles::of(&tick_us),
     };
     let output = RunOutput { summary, series };
@@ -470,6 +483,28 @@ pub fn run(
         write_outputs(dir, &output)?;
     }
     Ok(output)
+}
+
+/// Writes the QP of a failed solve as `failures/tick_K.json` (replay it
+/// with `qpstack solve-qp`).
+fn dump_failure(
+    dir: &Path,
+    tick: usize,
+    e: &crate::controller::ControllerError,
+) -> Result<(), RunError> {
+    use qpstack_core::stage::StageError;
+    use qpstack_core::SolveError;
+    if let crate::controller::ControllerError::Stage(StageError::Solve { source, .. }) = e {
+        let (SolveError::Infeasible { problem, .. }
+        | SolveError::Unbounded { problem, .. }
+        | SolveError::Failed { problem, .. }) = source;
+        let folder = dir.join("failures");
+        std::fs::create_dir_all(&folder).map_err(|e| output_error(&folder, e))?;
+        let path = folder.join(format!("tick_{tick}.json"));
+        std::fs::write(&path, crate::problem_file::problem_to_json(problem))
+            .map_err(|e| output_error(&path, e))?;
+    }
+    Ok(())
 }
 
 fn output_error(what: &Path, e: impl std::fmt::Display) -> RunError {

@@ -101,6 +101,10 @@ pub struct StageSpec {
     /// Objectives.
     #[serde(default)]
     pub objectives: Vec<ObjectiveSpec>,
+    /// Optimise the objectives from this priority level on (default: with the
+    /// lowest-priority tasks).
+    #[serde(default)]
+    pub objective_level: Option<usize>,
     /// Hard velocity bounds at this fraction of the joint limits (default 1; `None` for none).
     #[serde(default = "one")]
     pub velocity_limits: Option<f64>,
