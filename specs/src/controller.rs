@@ -30,7 +30,7 @@ use nalgebra::{DVector, Rotation3};
 use qpstack_core::spatial::Wrench;
 use qpstack_core::stage::{StackResult, StageError};
 use qpstack_core::vkc::virtual_end_effector;
-use qpstack_core::{Context, Inputs, KinematicsError, Stack, World};
+use qpstack_core::{Context, Inputs, KinematicsError, QpProblem, Stack, World};
 use qpstack_solvers::Backend;
 use std::time::{Duration, Instant};
 use thiserror::Error;
@@ -84,6 +84,7 @@ pub struct Controller {
     following: Vec<usize>,
     halves: Vec<Option<Rotation3<f64>>>,
     last: Option<(f64, DVector<f64>)>,
+    inputs: Inputs,
     initial: DVector<f64>,
     backend: Backend,
 }
@@ -101,6 +102,7 @@ impl Controller {
             following: built.following,
             halves,
             last: None,
+            inputs: Inputs::at(0.0),
             initial,
             backend: built.backend,
         })
@@ -142,6 +144,32 @@ impl Controller {
     /// Zero velocity for every joint: what to send when a tick fails.
     pub fn stop_command(&self) -> DVector<f64> {
         DVector::zeros(self.world.state.tree().dof())
+    }
+
+    /// Each stage's first-level QP at the state and inputs of the last
+    /// tick, with the velocities `tick` solved as the known ones: to inspect
+    /// a stage, dump it, or hand it to another backend.
+    pub fn stage_problems(
+        &mut self,
+        tick: &Tick,
+    ) -> Result<Vec<(String, QpProblem)>, ControllerError> {
+        let ctx = Context {
+            world: &self.world,
+            inputs: &self.inputs,
+        };
+        let mut out = Vec::new();
+        for stage in self.stack.stages_mut() {
+            let built = stage.build(&ctx, &tick.stack.velocities)?;
+            let held = vec![None; built.constraints.len()];
+            let level = built
+                .qp(0, &held, &DVector::zeros(built.n()))
+                .map_err(|source| StageError::Qp {
+                    stage: stage.name().to_string(),
+                    source,
+                })?;
+            out.push((stage.name().to_string(), level.problem));
+        }
+        Ok(out)
     }
 
     /// One control tick at `time` with measured positions `q` and wrench.
@@ -196,13 +224,13 @@ impl Controller {
             }
         }
         let kinematics_time = start.elapsed();
-        let inputs = Inputs {
+        self.inputs = Inputs {
             time,
             wrench: *wrench,
         };
         let ctx = Context {
             world: &self.world,
-            inputs: &inputs,
+            inputs: &self.inputs,
         };
         let stack = self.stack.solve(&ctx)?;
         self.last = Some((time, stack.velocities.clone()));

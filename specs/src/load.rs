@@ -90,7 +90,7 @@ impl LoadedSpec {
         let help = match closest.first() {
             Some(c) => Some(format!("write `\"{c}\"` instead")),
             None => {
-                let all: Vec<&str> = valid.into_iter().collect();
+                let all: Vec<String> = valid.into_iter().map(|v| format!("`\"{v}\"`")).collect();
                 Some(format!("valid names: {}", all.join(", ")))
             }
         };

@@ -1,12 +1,24 @@
 //! End-to-end tests: the `qpstack` program as users run it, and the paper's claims.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail by panicking
 
+mod backends_on_specs;
+mod controller_api;
+mod custom_task;
 mod kinematics_cmd;
+mod paper_claims;
+mod run_cmd;
 mod solve_qp_cmd;
+mod spec_errors;
 
+use qpstack_specs::load::{load_spec, LoadedSpec};
+use qpstack_specs::registry::Registry;
+use qpstack_specs::runner::{run, RunOutput};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use std::collections::HashMap;
+use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::{Arc, Mutex, OnceLock};
 
 /// What one run of the program produced.
 pub struct Output {
@@ -42,4 +54,39 @@ pub fn scratch_dir(name: &str) -> std::path::PathBuf {
 /// A seeded generator, so every random test is reproducible.
 pub fn seeded(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)
+}
+
+/// A shipped spec's path.
+pub fn spec_path(name: &str) -> PathBuf {
+    PathBuf::from(format!(
+        "{}/../specs/{name}.ron",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+}
+
+/// A shipped spec with `--set` overrides.
+pub fn load(name: &str, overrides: &[String]) -> LoadedSpec {
+    load_spec(&spec_path(name), overrides).unwrap()
+}
+
+/// The `--set` that scales the paper's sinusoid to `amplitude` (N and N·m).
+pub fn amplitude(a: f64) -> String {
+    format!("scenario.wrench.0.amplitude=[{a},{a},{a},{a},{a},{a}]")
+}
+
+/// The full scenario of shipped spec `name` at `amplitude` N (or its own
+/// input), run once per test binary and shared between tests.
+pub fn shared_run(name: &str, amplitude_n: Option<f64>) -> Arc<RunOutput> {
+    type Cell = Arc<OnceLock<Arc<RunOutput>>>;
+    static RUNS: OnceLock<Mutex<HashMap<String, Cell>>> = OnceLock::new();
+    let key = format!("{name}@{amplitude_n:?}");
+    let cell = {
+        let mut map = RUNS.get_or_init(Default::default).lock().unwrap();
+        map.entry(key).or_default().clone()
+    };
+    cell.get_or_init(|| {
+        let overrides: Vec<String> = amplitude_n.map(amplitude).into_iter().collect();
+        Arc::new(run(&load(name, &overrides), &Registry::new(), None, false).unwrap())
+    })
+    .clone()
 }

@@ -1,0 +1,219 @@
+//! The paper's claims (Sec. V), checked on the shipped specs where they
+//! hold; `specs/REPRODUCTION.md` reports the rest with the numbers.
+
+use crate::{load, shared_run};
+use nalgebra::DVector;
+use qpstack_core::Frame;
+use qpstack_specs::controller::Controller;
+use qpstack_specs::registry::Registry;
+use qpstack_specs::runner::{run, Timeseries};
+use qpstack_specs::scenario::WrenchInput;
+
+fn col(s: &Timeseries, name: &str) -> Vec<f64> {
+    s.column(name).unwrap_or_else(|| panic!("no column {name}"))
+}
+
+fn after(s: &Timeseries, name: &str, t0: f64) -> Vec<f64> {
+    col(s, "t")
+        .into_iter()
+        .zip(col(s, name))
+        .filter(|(t, _)| *t >= t0)
+        .map(|(_, v)| v)
+        .collect()
+}
+
+#[test]
+fn fig5_both_constraints_start_violated_then_hold_and_the_obstacle_slack_vanishes() {
+    let out = shared_run("pr2_constraints", None);
+    let s = &out.series;
+    let (radius, z_max) = (0.6, 0.47);
+    let distance = "base_vkc/obstacle/distance";
+    assert!(
+        col(s, distance)[0] < radius - 0.05,
+        "the base starts inside the keep-out"
+    );
+    assert!(col(s, "height_left")[0] > z_max + 0.02 && col(s, "height_right")[0] > z_max + 0.02);
+    for d in after(s, distance, 5.0) {
+        assert!(d >= radius - 1e-3, "distance {d} from t = 5 s on");
+    }
+    for side in ["height_left", "height_right"] {
+        for z in after(s, side, 5.0) {
+            assert!(z <= z_max + 1e-3, "{side} {z} from t = 5 s on");
+        }
+    }
+    // The slack ν = score / w (w = 1e3): zero up to the solver's tolerance
+    // once the base is out, even while the input pushes it at the boundary.
+    let late_obstacle = after(s, "base_vkc/obstacle/score", 5.0);
+    assert!(
+        late_obstacle.iter().all(|v| v / 1e3 < 1e-6),
+        "obstacle slack goes to zero"
+    );
+    assert!(
+        col(s, "arms/height_left/score")[0] > 1.0,
+        "the height slack starts large"
+    );
+    assert_eq!(out.summary.failed_ticks, 0);
+}
+
+#[test]
+fn vkc_and_one_qp_master_slave_keep_the_grasp_closed_and_no_run_leaves_the_soft_limits() {
+    for name in ["pr2_vkc", "pr2_master_slave"] {
+        for a in [1.0, 2.0, 3.0] {
+            let s = &shared_run(name, Some(a)).summary;
+            assert!(
+                s.closed_loop_error.translation_max < 5e-3,
+                "{name} at {a} N: {} m",
+                s.closed_loop_error.translation_max
+            );
+            assert!(
+                s.closed_loop_error.rotation_max < 5e-3,
+                "{name} at {a} N: {} rad",
+                s.closed_loop_error.rotation_max
+            );
+            assert_eq!(s.failed_ticks, 0, "{name} at {a} N");
+        }
+    }
+    for name in [
+        "pr2_vkc",
+        "pr2_master_slave",
+        "pr2_master_slave_sequential",
+        "pr2_naive",
+    ] {
+        for a in [1.0, 2.0, 3.0] {
+            assert_eq!(
+                shared_run(name, Some(a)).summary.joint_limit_violations,
+                0,
+                "{name} at {a} N"
+            );
+        }
+    }
+    assert_eq!(
+        shared_run("pr2_constraints", None)
+            .summary
+            .joint_limit_violations,
+        0
+    );
+}
+
+#[test]
+fn the_naive_base_commands_disagree_when_the_table_turns_and_vkc_has_one() {
+    for a in [2.0, 3.0] {
+        let naive = shared_run("pr2_naive", Some(a));
+        assert!(
+            naive.summary.base_command_disagreement.mean > 1e-3,
+            "at {a} N: {}",
+            naive.summary.base_command_disagreement.mean
+        );
+        assert_eq!(
+            shared_run("pr2_vkc", Some(a))
+                .summary
+                .base_command_disagreement
+                .max,
+            0.0
+        );
+    }
+}
+
+#[test]
+fn vkc_translational_dual_arm_manipulability_varies_less_than_sequential_master_slave() {
+    for a in [2.0, 3.0] {
+        let vkc = shared_run("pr2_vkc", Some(a))
+            .summary
+            .dual_arm_manipulability_translational;
+        let seq = shared_run("pr2_master_slave_sequential", Some(a))
+            .summary
+            .dual_arm_manipulability_translational;
+        assert!(
+            vkc.std < seq.std,
+            "at {a} N: VKC std {} vs sequential {}",
+            vkc.std,
+            seq.std
+        );
+    }
+}
+
+#[test]
+fn fig3_the_two_velocity_norms_differ_by_convention_not_by_method() {
+    // With Murray's spatial twists (rigid-body consistent) a closed grasp
+    // gives ‖J₁q̇₁‖ = ‖J₂q̇₂‖; each gripper origin's own velocity differs by ω × r.
+    let s = &shared_run("pr2_master_slave", Some(2.0)).series;
+    let mean_gap = |a: &str, b: &str| {
+        let (x, y) = (col(s, a), col(s, b));
+        x.iter().zip(&y).map(|(p, q)| (p - q).abs()).sum::<f64>() / x.len() as f64
+    };
+    let spatial = mean_gap("j1_qdot1_spatial", "j2_qdot2_spatial");
+    let origin = mean_gap("j1_qdot1_origin", "j2_qdot2_origin");
+    let scale = col(s, "j1_qdot1_spatial").iter().sum::<f64>() / s.rows.len() as f64;
+    assert!(
+        spatial < 1e-3 * scale,
+        "spatial gap {spatial} vs speed {scale}"
+    );
+    assert!(
+        origin > 10.0 * spatial && origin > 1e-2 * scale,
+        "origin gap {origin}"
+    );
+}
+
+#[test]
+fn coordination_8_both_grippers_follow_the_vkc_velocity_to_the_solver_tolerance() {
+    // Velocity level exactly as (8): no drift correction in stage 2.
+    let overrides: Vec<String> = [
+        "closed_loop_orientation",
+        "closed_loop_translation",
+        "coordination_left",
+        "coordination_right",
+    ]
+    .iter()
+    .map(|t| format!("stages.arms.tasks.{t}.gain=0"))
+    .collect();
+    let spec = load("pr2_vkc", &overrides);
+    let mut controller = Controller::new(&spec, &Registry::new()).unwrap();
+    let wrench = WrenchInput::new(&spec).unwrap();
+    let g = controller.grasp().unwrap();
+    let carried = qpstack_tasks::carried_midpoints(controller.world(), g.e1, g.e2);
+    let mut q = controller.initial_positions();
+    let dt = 0.005;
+    let mut worst: f64 = 0.0;
+    for k in 0..300 {
+        let t = k as f64 * dt;
+        let tick = controller.step(q.as_slice(), &wrench.at(t), t).unwrap();
+        let v: &DVector<f64> = &tick.stack.velocities;
+        let w = controller.world();
+        let tip = w
+            .jacobian(&Frame::VirtualTip { chain: 0 }, g.reference)
+            .unwrap()
+            * v;
+        assert!(tip.norm() > 1e-4 || k == 0, "the VKC moves");
+        for f in &carried {
+            let gripper = w.jacobian(f, g.reference).unwrap() * v;
+            worst = worst.max((gripper - tip).amax());
+        }
+        q += tick.joint_velocities() * dt;
+    }
+    // Rows hold to the accuracy rule, 1e-7; the angular rows carry E ≈ ½I.
+    assert!(worst < 1e-6, "largest |J_i q̇_i − J_tv χ̇| = {worst:e}");
+}
+
+#[test]
+fn tracking_a_moving_target_lags_less_with_the_feed_forward() {
+    let spec = format!(
+        "{}/specs/track_moving_target.ron",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let lag = |feed_forward: bool| {
+        let set = vec![format!(
+            "stages.arm.tasks.track.feed_forward={feed_forward}"
+        )];
+        let loaded = qpstack_specs::load::load_spec(spec.as_ref(), &set).unwrap();
+        let out = run(&loaded, &Registry::new(), None, false).unwrap();
+        let errors = after(&out.series, "arm/track/value", 1.0);
+        errors.iter().copied().fold(0.0, f64::max)
+    };
+    let (with, without) = (lag(true), lag(false));
+    // Without it the lag is v/k = 0.05 / 2 m; with it, only the integration error.
+    assert!(without > 0.02, "without feed-forward: {without}");
+    assert!(
+        with < 0.1 * without,
+        "with feed-forward {with} vs without {without}"
+    );
+}

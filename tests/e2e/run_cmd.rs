@@ -1,0 +1,184 @@
+//! `qpstack run`, `compare` and `check` as a user runs them: every shipped
+//! spec runs and writes its time series, summary and plots.
+
+use crate::{qpstack, scratch_dir, spec_path};
+
+const SPECS: [&str; 5] = [
+    "pr2_vkc",
+    "pr2_master_slave",
+    "pr2_master_slave_sequential",
+    "pr2_naive",
+    "pr2_constraints",
+];
+
+fn is_png(path: &std::path::Path) -> bool {
+    std::fs::read(path).is_ok_and(|b| b.len() > 1000 && b.starts_with(b"\x89PNG"))
+}
+
+#[test]
+fn every_shipped_spec_runs_and_writes_its_outputs() {
+    for name in SPECS {
+        let dir = scratch_dir(&format!("run-{name}"));
+        let spec = spec_path(name);
+        let out = qpstack(&[
+            "run",
+            spec.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+            "--set",
+            "scenario.duration=0.5",
+        ]);
+        assert!(
+            out.success,
+            "{name}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let printed = String::from_utf8(out.stdout).unwrap();
+        assert!(
+            printed.contains("100 ticks at 200 Hz") && printed.contains("timeseries.csv"),
+            "{printed}"
+        );
+        let csv = std::fs::read_to_string(dir.join("timeseries.csv")).unwrap();
+        let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+        for column in [
+            "t",
+            "manipulability_left",
+            "manipulability_right",
+            "dual_arm_manipulability",
+            "dual_arm_manipulability_translational",
+            "j1_qdot1_spatial",
+            "j2_qdot2_origin",
+            "closed_loop_translation_error",
+            "base_disagreement",
+            "joint_limit_margin",
+            "tick_us",
+        ] {
+            assert!(header.contains(&column), "{name}: column {column}");
+        }
+        assert!(
+            header.iter().any(|c| c.ends_with("/score"))
+                && header.iter().any(|c| c.ends_with("/solve_us"))
+        );
+        assert_eq!(
+            csv.lines().count(),
+            101,
+            "{name}: a header and one row per tick"
+        );
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap())
+                .unwrap();
+        for key in [
+            "spec",
+            "solver",
+            "ticks",
+            "dt",
+            "dual_arm_manipulability",
+            "dual_arm_manipulability_translational",
+            "manipulability",
+            "closed_loop_error",
+            "constraints",
+            "base_command_disagreement",
+            "joint_limit_violations",
+            "tick_time_us",
+        ] {
+            assert!(summary.get(key).is_some(), "{name}: summary.{key}");
+        }
+        assert_eq!(summary["spec"], name);
+        assert_eq!(summary["ticks"], 100);
+        for stat in ["mean", "std", "min", "max"] {
+            assert!(
+                summary["manipulability"]["left"][stat].is_number()
+                    && summary["dual_arm_manipulability"][stat].is_number()
+            );
+        }
+        for p in ["p50", "p99", "max"] {
+            assert!(summary["tick_time_us"][p].as_f64().unwrap() > 0.0);
+        }
+        let constraints = summary["constraints"].as_object().unwrap();
+        assert!(!constraints.is_empty());
+        for c in constraints.values() {
+            assert!(
+                c["final_value"].is_number()
+                    && c["final_score"].is_number()
+                    && c["satisfied_at_end"].is_boolean()
+            );
+        }
+        for fig in [
+            "fig3_velocity_norms",
+            "fig4_manipulability",
+            "fig5_constraints",
+        ] {
+            assert!(is_png(&dir.join(format!("{fig}.png"))), "{name}: {fig}.png");
+            let svg = std::fs::read_to_string(dir.join(format!("{fig}.svg"))).unwrap();
+            assert!(
+                svg.contains("<svg") && svg.contains("<text"),
+                "{name}: {fig}.svg has text"
+            );
+        }
+        assert!(
+            !dir.join("summary.tmp").exists(),
+            "no half-written summary is left"
+        );
+    }
+}
+
+#[test]
+fn compare_writes_a_table_json_and_overlay_plots() {
+    let dir = scratch_dir("compare");
+    let (a, b) = (spec_path("pr2_vkc"), spec_path("pr2_master_slave"));
+    let out = qpstack(&[
+        "compare",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--set",
+        "scenario.duration=0.25",
+    ]);
+    assert!(out.success, "{}", String::from_utf8_lossy(&out.stderr));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("comparison.json")).unwrap())
+            .unwrap();
+    for name in ["pr2_vkc", "pr2_master_slave"] {
+        assert_eq!(json["specs"][name]["ticks"], 50, "{name}");
+    }
+    let table = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
+    assert!(table.contains("| pr2_vkc |") && table.contains("| pr2_master_slave |"));
+    assert!(is_png(&dir.join("comparison_dual_arm_manipulability.png")));
+    assert!(is_png(&dir.join("comparison_manipulability.png")));
+}
+
+#[test]
+fn a_run_that_cannot_start_fails_with_a_message_and_writes_nothing() {
+    let dir = scratch_dir("run-bad");
+    let spec = spec_path("pr2_vkc");
+    for (args, message) in [
+        (
+            vec!["--solver", "gurobi"],
+            "no solver backend named `gurobi`",
+        ),
+        (
+            vec!["--set", "scenario.duration=-1"],
+            "`rate` and `duration` must be finite numbers > 0",
+        ),
+    ] {
+        let mut argv = vec![
+            "run",
+            spec.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+        ];
+        argv.extend(args);
+        let out = qpstack(&argv);
+        let err = String::from_utf8(out.stderr).unwrap();
+        assert!(!out.success && err.contains(message), "{err}");
+        assert!(!dir.join("summary.json").exists());
+    }
+    let missing = qpstack(&["run", "no/such/spec.ron"]);
+    assert!(
+        !missing.success
+            && String::from_utf8(missing.stderr)
+                .unwrap()
+                .contains("cannot read the spec")
+    );
+}

@@ -1,0 +1,208 @@
+//! A misspelt or wrong spec gets an error naming the file, line and column
+//! and what to write instead; `check` exits non-zero and never panics.
+
+use crate::{qpstack, scratch_dir};
+
+fn shipped(name: &str) -> String {
+    std::fs::read_to_string(format!("{}/../specs/{name}", env!("CARGO_MANIFEST_DIR"))).unwrap()
+}
+
+/// Writes the VKC spec with `from` replaced by `to`, checks it, returns stderr.
+fn check_broken(test: &str, from: &str, to: &str) -> String {
+    let text = shipped("pr2_vkc.ron");
+    assert!(text.contains(from), "the spec has `{from}`");
+    let path = scratch_dir(test).join("broken.ron");
+    std::fs::write(&path, text.replacen(from, to, 1)).unwrap();
+    let out = qpstack(&["check", path.to_str().unwrap()]);
+    assert!(!out.success, "{test}: a broken spec must fail");
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(
+        err.contains(path.to_str().unwrap()),
+        "{test}: names the file: {err}"
+    );
+    err
+}
+
+/// The `line:column` the error gives, and the text found there.
+fn located(err: &str, path_end: &str) -> (usize, usize) {
+    let at = err.find(path_end).unwrap() + path_end.len();
+    let rest: Vec<&str> = err[at..].splitn(4, ':').collect();
+    (rest[1].parse().unwrap(), rest[2].parse().unwrap())
+}
+
+#[test]
+fn every_shipped_spec_checks() {
+    for spec in [
+        "pr2_vkc.ron",
+        "pr2_master_slave.ron",
+        "pr2_master_slave_sequential.ron",
+        "pr2_naive.ron",
+        "pr2_constraints.ron",
+    ] {
+        let path = format!("{}/../specs/{spec}", env!("CARGO_MANIFEST_DIR"));
+        let out = qpstack(&["check", &path]);
+        assert!(
+            out.success,
+            "{spec}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(String::from_utf8(out.stdout).unwrap().contains(": ok ("));
+    }
+}
+
+#[test]
+fn a_misspelt_field_gets_its_line_column_and_the_right_name() {
+    let err = check_broken("field", "damping:", "dampng:");
+    assert!(
+        err.contains("unknown field `dampng`") && err.contains("write `damping` instead"),
+        "{err}"
+    );
+    let (line, column) = located(&err, "broken.ron");
+    let text = shipped("pr2_vkc.ron");
+    let row = text.lines().nth(line - 1).unwrap();
+    assert!(row.contains("damping"), "line {line} is `{row}`");
+    assert!(
+        column >= row.find("damping").unwrap(),
+        "column {column} in `{row}`"
+    );
+}
+
+#[test]
+fn a_misspelt_task_kind_gets_the_closest_kind() {
+    let err = check_broken("kind", "kind: Coordination(", "kind: Coordinaton(");
+    assert!(
+        err.contains("unknown kind `Coordinaton`") && err.contains("write `Coordination` instead"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_misspelt_frame_joint_group_or_chain_names_the_closest_one() {
+    let cases = [
+        (
+            "frame",
+            "grasp: (left: \"left\"",
+            "grasp: (left: \"lefft\"",
+            "unknown frame `lefft`",
+            "write `\"left\"` instead",
+        ),
+        (
+            "joint",
+            "\"l_elbow_flex_joint\": -0.5",
+            "\"l_elbow_flx_joint\": -0.5",
+            "unknown joint `l_elbow_flx_joint`",
+            "`\"l_elbow_flex_joint\"`",
+        ),
+        (
+            "group",
+            "variables: [\"left_arm\", \"right_arm\"]",
+            "variables: [\"left_arm\", \"rigt_arm\"]",
+            "unknown stage variable",
+            "`\"right_arm\"`",
+        ),
+        (
+            "chain",
+            "chain: \"vkc\"",
+            "chain: \"vck\"",
+            "unknown virtual chain `vck`",
+            "`\"vkc\"`",
+        ),
+        (
+            "backend",
+            "backend: \"clarabel\"",
+            "backend: \"clarabl\"",
+            "no solver backend named `clarabl`",
+            "`\"clarabel\"`",
+        ),
+    ];
+    for (test, from, to, what, help) in cases {
+        let err = check_broken(test, from, to);
+        assert!(err.contains(what) && err.contains(help), "{test}: {err}");
+        let (line, _) = located(&err, "broken.ron");
+        let text = shipped("pr2_vkc.ron").replacen(from, to, 1);
+        let bad = to.split('"').nth(1).unwrap_or(to);
+        assert!(
+            text.lines().nth(line - 1).unwrap().contains(bad),
+            "{test}: line {line}"
+        );
+    }
+}
+
+#[test]
+fn bad_numbers_are_refused_with_the_reason() {
+    let cases = [
+        (
+            "gain",
+            "gain: 0, weight: 1e4",
+            "gain: -1, weight: 1e4",
+            "gain must be a finite number ≥ 0",
+        ),
+        (
+            "weight",
+            "gain: 0, weight: 1e4",
+            "gain: 0, weight: -5",
+            "slack weight must be a finite number > 0",
+        ),
+        (
+            "nan",
+            "\"l_elbow_flex_joint\": -0.5",
+            "\"l_elbow_flex_joint\": NaN",
+            "must be a finite number",
+        ),
+        (
+            "damping",
+            "damping: [30, 30, 80, 40, 40, 40]",
+            "damping: [30, 30, 80, 40, 40]",
+            "expected a list of 6 numbers, got 5",
+        ),
+        (
+            "zero damping",
+            "damping: [30, 30, 80, 40, 40, 40]",
+            "damping: [30, 0, 80, 40, 40, 40]",
+            "every damping entry must be a finite number > 0",
+        ),
+        (
+            "dimension",
+            "kind: ClosedLoopTranslation, gain: 5",
+            "kind: ClosedLoopTranslation, desired: [0, 0], gain: 5",
+            "desired value must be 3 finite numbers, got 2",
+        ),
+        ("syntax", "stages: [", "stages: [[", "Expected"),
+    ];
+    for (test, from, to, what) in cases {
+        let err = check_broken(test, from, to);
+        assert!(err.contains(what), "{test}: {err}");
+        assert!(
+            located(&err, "broken.ron").0 > 0,
+            "{test}: has a line: {err}"
+        );
+    }
+}
+
+#[test]
+fn set_overrides_by_path_and_names_a_wrong_path() {
+    let spec = format!("{}/../specs/pr2_vkc.ron", env!("CARGO_MANIFEST_DIR"));
+    let ok = qpstack(&[
+        "check",
+        &spec,
+        "--set",
+        "stages.arms.tasks.coordination_left.weight=50",
+        "--set",
+        "scenario.wrench.0.amplitude=[1,1,1,1,1,1]",
+    ]);
+    assert!(ok.success, "{}", String::from_utf8_lossy(&ok.stderr));
+    let bad = qpstack(&["check", &spec, "--set", "scenario.durration=5"]);
+    let err = String::from_utf8(bad.stderr).unwrap();
+    assert!(
+        !bad.success
+            && err.contains("no field `durration`")
+            && err.contains("write `duration` instead"),
+        "{err}"
+    );
+    let bad = qpstack(&["check", &spec, "--set", "stages.arm.gain=1"]);
+    let err = String::from_utf8(bad.stderr).unwrap();
+    assert!(
+        err.contains("no entry named `arm`") && err.contains("`arms`"),
+        "{err}"
+    );
+}
