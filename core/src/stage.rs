@@ -396,6 +396,8 @@ pub struct StageResult {
     /// Set when a lower priority level failed and the stage kept the higher
     /// levels' solution: which level, and why.
     pub degraded: Option<String>,
+    /// Time to update and evaluate the tasks and objectives.
+    pub build_time: Duration,
 }
 
 impl StageResult {
@@ -622,7 +624,9 @@ impl Stage {
         ctx: &Context,
         known: &DVector<f64>,
     ) -> Result<StageResult, StageError> {
+        let started = std::time::Instant::now();
         let built = self.build(ctx, known)?;
+        let build_time = started.elapsed();
         let n = built.n();
         let mut held: Vec<Option<DVector<f64>>> = vec![None; built.constraints.len()];
         let mut solutions = Vec::with_capacity(built.levels.len());
@@ -671,6 +675,7 @@ impl Stage {
             tasks,
             solutions,
             degraded,
+            build_time,
         })
     }
 }

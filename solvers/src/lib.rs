@@ -6,6 +6,7 @@
 
 #[cfg(feature = "clarabel")]
 pub mod clarabel;
+pub mod dense;
 #[cfg(feature = "osqp")]
 pub mod osqp;
 
@@ -15,6 +16,8 @@ use thiserror::Error;
 /// The backends qpstack knows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Backend {
+    /// The dense dual active-set method (pure Rust, always built).
+    Dense,
     /// Clarabel (interior point, pure Rust).
     Clarabel,
     /// OSQP (operator splitting, C; cargo feature `osqp`).
@@ -23,8 +26,11 @@ pub enum Backend {
 
 impl Backend {
     /// Every backend, with its name.
-    pub const ALL: &'static [(&'static str, Backend)] =
-        &[("clarabel", Backend::Clarabel), ("osqp", Backend::Osqp)];
+    pub const ALL: &'static [(&'static str, Backend)] = &[
+        ("dense", Backend::Dense),
+        ("clarabel", Backend::Clarabel),
+        ("osqp", Backend::Osqp),
+    ];
 
     /// The backends built into this binary.
     pub fn built() -> impl Iterator<Item = (&'static str, Backend)> {
@@ -53,6 +59,7 @@ impl Backend {
     /// A solver of this backend with its default (tight) settings.
     pub fn solver(self) -> Result<Box<dyn QpSolver>, BackendError> {
         match self {
+            Backend::Dense => Ok(Box::new(dense::Dense::default())),
             #[cfg(feature = "clarabel")]
             Backend::Clarabel => Ok(Box::new(clarabel::Clarabel::default())),
             #[cfg(not(feature = "clarabel"))]

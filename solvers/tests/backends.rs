@@ -60,7 +60,7 @@ fn every_backend_finds_the_known_optimum() {
     for (name, backend) in Backend::built() {
         let mut solver = backend.solver().unwrap();
         let mut worst_dx: f64 = 0.0;
-        for seed in 0..60 {
+        for seed in 0..200 {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             let (n, m) = (rng.gen_range(2..18), rng.gen_range(0..30));
             let (qp, x_star) = known_qp(&mut rng, n, m);
@@ -83,9 +83,14 @@ fn every_backend_finds_the_known_optimum() {
                 "{name} seed {seed}: |x − x*| = {dx:e} ({:?})",
                 s.status
             );
+            // The active-set method is exact to rounding (condition numbers here
+            // reach ~1e4): it is the reference the others are measured against.
+            if name == "dense" {
+                assert!(dx < 1e-8, "dense seed {seed}: |x − x*| = {dx:e}");
+            }
             worst_dx = worst_dx.max(dx);
         }
-        eprintln!("{name}: worst |x − x*| over 60 QPs = {worst_dx:.2e}");
+        eprintln!("{name}: worst |x − x*| over 200 QPs = {worst_dx:.2e}");
     }
 }
 

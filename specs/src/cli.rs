@@ -73,6 +73,23 @@ enum Command {
         #[arg(long = "set", value_name = "PATH=VALUE")]
         set: Vec<String>,
     },
+    /// Time a spec's closed loop with each backend and compare their answers with the dense one's.
+    Bench {
+        /// The RON spec.
+        spec: PathBuf,
+        /// Comma-separated backends (default: every one built in).
+        #[arg(long, value_delimiter = ',')]
+        solvers: Option<Vec<String>>,
+        /// Ticks per backend.
+        #[arg(long, default_value_t = 1000)]
+        ticks: usize,
+        /// Also write the report as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Override a spec value (repeatable).
+        #[arg(long = "set", value_name = "PATH=VALUE")]
+        set: Vec<String>,
+    },
     /// Check a spec without running it.
     Check {
         /// The RON spec.
@@ -167,6 +184,29 @@ fn dispatch(command: Command, out: &mut dyn Write, registry: &Registry) -> Resul
             let progress = std::io::stderr().is_terminal();
             let table = crate::compare::compare(&specs, &set, registry, &dir, progress)?;
             writeln!(out, "{table}\nwrote {}", dir.display()).map_err(|e| e.to_string())
+        }
+        Command::Bench {
+            spec,
+            solvers,
+            ticks,
+            json,
+            set,
+        } => {
+            let loaded = load_spec(&spec, &set).map_err(|e| e.to_string())?;
+            let backends = match solvers {
+                Some(names) => names
+                    .iter()
+                    .map(|n| Backend::from_name(n).and_then(|b| b.solver().map(|_| b)))
+                    .collect::<Result<Vec<_>, _>>()
+                    .map_err(|e| e.to_string())?,
+                None => Backend::built().map(|(_, b)| b).collect(),
+            };
+            let report = crate::bench::bench(&loaded, &backends, ticks, registry)?;
+            if let Some(path) = json {
+                let text = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
+                runner::write_atomically(&path, &text).map_err(|e| e.to_string())?;
+            }
+            write!(out, "{}", crate::bench::table(&report)).map_err(|e| e.to_string())
         }
         Command::Check { spec, set } => {
             let loaded = load_spec(&spec, &set).map_err(|e| e.to_string())?;

@@ -8,6 +8,7 @@
 //! ([`problem_file`]).
 #![deny(missing_docs)]
 
+pub mod bench;
 pub mod build;
 pub mod cli;
 pub mod compare;

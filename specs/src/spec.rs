@@ -320,16 +320,14 @@ pub enum ManipulabilitySpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SolverSpec {
-    /// `clarabel` or `osqp`.
-    #[serde(default = "clarabel")]
+    /// `dense` (default), `clarabel` or `osqp`.
+    #[serde(default = "dense")]
     pub backend: String,
 }
 
 impl Default for SolverSpec {
     fn default() -> Self {
-        Self {
-            backend: clarabel(),
-        }
+        Self { backend: dense() }
     }
 }
 
@@ -417,8 +415,8 @@ fn one_f() -> f64 {
 fn rate() -> f64 {
     200.0
 }
-fn clarabel() -> String {
-    "clarabel".into()
+fn dense() -> String {
+    "dense".into()
 }
 fn unit() -> ron::Value {
     ron::Value::Unit

@@ -2,6 +2,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail by panicking
 
 mod backends_on_specs;
+mod bench_cmd;
 mod controller_api;
 mod custom_task;
 mod kinematics_cmd;

@@ -1,0 +1,269 @@
+//! A dense dual active-set backend (Goldfarb–Idnani, 1983) on nalgebra, for
+//! the small dense QPs of control: `½xᵀPx + qᵀx`, `l ≤ Ax ≤ u`.
+//!
+//! The method starts from the unconstrained minimum `x = −P⁻¹q` and adds the
+//! most violated constraint at each step, keeping the dual iterate feasible;
+//! a constraint whose multiplier would change sign is dropped. Equalities
+//! are added first and never dropped. Every step solves the small system of
+//! the active set exactly (Cholesky of `P`, then of `NᵀP⁻¹N`), so the answer
+//! is exact to rounding where the optimum is unique.
+//!
+//! `P` must be positive definite. A positive *semi*definite `P` (a level of
+//! slacks alone) is solved with `P + δI`, `δ = 1e-10 · max Pᵢᵢ`, which picks
+//! the least-norm optimum up to that damping; a `P` that is not PSD was
+//! already refused by [`QpProblem::new`].
+
+use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
+use qpstack_core::{QpProblem, QpSolution, QpSolver, QpStatus, SolveError};
+use std::time::Instant;
+
+/// Relative damping added to a singular `P`.
+const DAMPING: f64 = 1e-10;
+
+/// Settings of the dense backend.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DenseSettings {
+    /// Iteration limit (default `10 (n + m) + 100`, at 0).
+    pub max_iter: usize,
+    /// A constraint counts as violated beyond `tolerance · (1 + |bound|)` (default 1e-12).
+    pub tolerance: f64,
+}
+
+impl Default for DenseSettings {
+    fn default() -> Self {
+        Self {
+            max_iter: 0,
+            tolerance: 1e-12,
+        }
+    }
+}
+
+/// The dense active-set backend.
+#[derive(Debug, Clone, Default)]
+pub struct Dense {
+    settings: DenseSettings,
+}
+
+impl Dense {
+    /// A backend with these settings.
+    pub fn new(settings: DenseSettings) -> Self {
+        Self { settings }
+    }
+}
+
+/// One active constraint `nᵀx = b`: its row, sign (+1 for a lower bound,
+/// −1 for an upper one, so it reads `s·aᵀx ≥ s·bound`) and whether it is an equality.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Active {
+    row: usize,
+    sign: f64,
+    equality: bool,
+}
+
+impl QpSolver for Dense {
+    fn name(&self) -> &'static str {
+        "dense"
+    }
+
+    fn solve(&mut self, qp: &QpProblem) -> Result<QpSolution, SolveError> {
+        let start = Instant::now();
+        let (n, m) = (qp.n(), qp.m());
+        let (a, l, u) = (qp.a(), qp.l(), qp.u());
+        let failed = |reason: String| SolveError::Failed {
+            backend: "dense",
+            reason,
+            problem: Box::new(qp.clone()),
+        };
+        let infeasible = || SolveError::Infeasible {
+            backend: "dense",
+            problem: Box::new(qp.clone()),
+        };
+        let (chol, damping) =
+            factor(qp.p()).ok_or_else(|| failed("P could not be factored".into()))?;
+        let mut x = -chol.solve(qp.q());
+        let mut active: Vec<Active> = Vec::new();
+        let mut multipliers: Vec<f64> = Vec::new();
+        let tol = self.settings.tolerance;
+        let limit = if self.settings.max_iter == 0 {
+            10 * (n + m) + 100
+        } else {
+            self.settings.max_iter
+        };
+        let mut iterations = 0;
+        // Violated sides found to be combinations of the active ones and met
+        // to rounding: not added, and not chosen again until the set changes.
+        let mut met: Vec<(usize, f64)> = Vec::new();
+        // Equalities first, each added with the sign that makes it violated.
+        let mut pending_equalities: Vec<usize> = (0..m).filter(|&r| l[r] == u[r]).collect();
+        loop {
+            iterations += 1;
+            if iterations > limit {
+                return Err(failed(format!("no convergence in {limit} iterations")));
+            }
+            // The constraint to add: the next equality, else the most violated inequality.
+            let next = if let Some(r) = pending_equalities.pop() {
+                let s = a.row(r).dot(&x.transpose()) - u[r];
+                Some(Active {
+                    row: r,
+                    sign: if s > 0.0 { -1.0 } else { 1.0 },
+                    equality: true,
+                })
+            } else {
+                most_violated(qp, &x, &active, &met, tol)
+            };
+            let Some(p) = next else {
+                break;
+            };
+            let normal = a.row(p.row).transpose() * p.sign;
+            let bound = p.sign * if p.sign > 0.0 { l[p.row] } else { u[p.row] };
+            let mut added = 0.0;
+            // Partial steps drop constraints until the new one can be added.
+            loop {
+                let (z, r) = directions(&chol, a, &active, &normal)
+                    .ok_or_else(|| failed("the active set became singular".into()))?;
+                let slack = normal.dot(&x) - bound;
+                // Dual step: the largest t keeping inequality multipliers ≥ 0.
+                let mut t1 = f64::INFINITY;
+                let mut drop = None;
+                for (j, c) in active.iter().enumerate() {
+                    if !c.equality && r[j] > 0.0 {
+                        let t = multipliers[j] / r[j];
+                        if t < t1 {
+                            t1 = t;
+                            drop = Some(j);
+                        }
+                    }
+                }
+                // zᵀn = nᵀHn ≤ nᵀP⁻¹n: below 1e-12 of it, n is (numerically)
+                // a combination of the active normals and z is zero.
+                let zn = z.dot(&normal);
+                let scale = chol.solve(&normal).dot(&normal);
+                let t2 = if zn > 1e-12 * scale {
+                    -slack / zn
+                } else {
+                    f64::INFINITY
+                };
+                let t = t1.min(t2);
+                if !t.is_finite() {
+                    // n is a combination of the active normals: a redundant
+                    // constraint already met is skipped; one that is not met
+                    // contradicts them.
+                    if slack.abs() <= 1e-8 * (1.0 + bound.abs() + normal.norm() * x.norm()) {
+                        met.push((p.row, p.sign));
+                        break;
+                    }
+                    return Err(infeasible());
+                }
+                if t2.is_finite() {
+                    x += &z * t;
+                }
+                for (j, mu) in multipliers.iter_mut().enumerate() {
+                    *mu -= t * r[j];
+                }
+                added += t;
+                met.clear();
+                if t2 <= t1 {
+                    active.push(p);
+                    multipliers.push(added);
+                    break;
+                }
+                // Partial step: drop the blocking constraint and try again.
+                if let Some(j) = drop {
+                    active.remove(j);
+                    multipliers.remove(j);
+                }
+            }
+        }
+        // With a damped P, the answer is an optimum of the real problem only
+        // if the damping's pull δx is negligible; a large one means the cost
+        // falls without bound along P's null space.
+        if damping * x.amax() > 1e-6 * (1.0 + qp.q().amax()) {
+            return Err(SolveError::Unbounded {
+                backend: "dense",
+                problem: Box::new(qp.clone()),
+            });
+        }
+        Ok(QpSolution {
+            objective: qp.objective(&x),
+            x,
+            status: QpStatus::Solved,
+            iterations: iterations as u32,
+            solve_time: start.elapsed(),
+        })
+    }
+}
+
+/// Cholesky of `P` and the damping used: 0, or `δ` when `P` is only semidefinite.
+fn factor(p: &DMatrix<f64>) -> Option<(Cholesky<f64, Dyn>, f64)> {
+    if let Some(c) = p.clone().cholesky() {
+        let d = c.l_dirty().diagonal();
+        let (lo, hi) = (d.min(), d.max());
+        if lo > 1e-7 * hi.max(1e-300) {
+            return Some((c, 0.0));
+        }
+    }
+    let delta = DAMPING * p.diagonal().amax().max(1.0);
+    let damped = p + DMatrix::identity(p.nrows(), p.ncols()) * delta;
+    damped.cholesky().map(|c| (c, delta))
+}
+
+/// The primal direction `z = H n` and the dual one `r = N* n` for the active set.
+fn directions(
+    chol: &Cholesky<f64, Dyn>,
+    a: &DMatrix<f64>,
+    active: &[Active],
+    normal: &DVector<f64>,
+) -> Option<(DVector<f64>, DVector<f64>)> {
+    let pinv_n = chol.solve(normal);
+    if active.is_empty() {
+        return Some((pinv_n, DVector::zeros(0)));
+    }
+    let big_n = DMatrix::from_fn(a.ncols(), active.len(), |i, j| {
+        a[(active[j].row, i)] * active[j].sign
+    });
+    let pinv_big_n = chol.solve(&big_n);
+    let gram = big_n.transpose() * &pinv_big_n;
+    let gram_chol = gram.clone().cholesky()?;
+    // r = (NᵀP⁻¹N)⁻¹ NᵀP⁻¹ n, z = P⁻¹n − P⁻¹N r.
+    let r = gram_chol.solve(&(big_n.transpose() * &pinv_n));
+    let z = pinv_n - pinv_big_n * &r;
+    Some((z, r))
+}
+
+/// The most violated inequality side not already active, signed so it reads `nᵀx ≥ b`.
+fn most_violated(
+    qp: &QpProblem,
+    x: &DVector<f64>,
+    active: &[Active],
+    met: &[(usize, f64)],
+    tol: f64,
+) -> Option<Active> {
+    let ax = qp.a() * x;
+    let (l, u) = (qp.l(), qp.u());
+    let mut worst: Option<(f64, Active)> = None;
+    for r in 0..qp.m() {
+        if l[r] == u[r] {
+            continue;
+        }
+        for (sign, bound, violation) in [(1.0, l[r], l[r] - ax[r]), (-1.0, u[r], ax[r] - u[r])] {
+            let is_active =
+                active.iter().any(|c| c.row == r && c.sign == sign) || met.contains(&(r, sign));
+            let scale = 1.0 + bound.abs() + qp.a().row(r).norm() * x.norm();
+            if bound.is_finite()
+                && !is_active
+                && violation > tol * scale
+                && worst.map_or(true, |(w, _)| violation > w)
+            {
+                worst = Some((
+                    violation,
+                    Active {
+                        row: r,
+                        sign,
+                        equality: false,
+                    },
+                ));
+            }
+        }
+    }
+    worst.map(|(_, c)| c)
+}

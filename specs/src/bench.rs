@@ -1,0 +1,220 @@
+//! `qpstack bench`: a spec's closed loop run with each backend, timed per
+//! tick (kinematics, building and solving each stage, the whole tick), and
+//! each backend's answers compared with the dense backend's on the same QPs.
+
+use crate::controller::Controller;
+use crate::load::LoadedSpec;
+use crate::registry::Registry;
+use crate::scenario::WrenchInput;
+use qpstack_solvers::Backend;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::time::Instant;
+
+/// `{p50, p90, p99, max}` in microseconds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Quantiles {
+    /// Median.
+    pub p50: f64,
+    /// 90th percentile.
+    pub p90: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Maximum.
+    pub max: f64,
+}
+
+impl Quantiles {
+    fn of(v: &[f64]) -> Self {
+        let mut s = v.to_vec();
+        s.sort_by(f64::total_cmp);
+        let at = |p: f64| {
+            s.get(((s.len() as f64 - 1.0) * p).round() as usize)
+                .copied()
+                .unwrap_or(0.0)
+        };
+        Self {
+            p50: at(0.5),
+            p90: at(0.9),
+            p99: at(0.99),
+            max: at(1.0),
+        }
+    }
+}
+
+/// One backend's numbers.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BackendBench {
+    /// Whole tick.
+    pub tick_us: Quantiles,
+    /// Kinematics and virtual-chain update.
+    pub kinematics_us: Quantiles,
+    /// Building every stage's QP (tasks evaluated), summed over stages.
+    pub build_us: Quantiles,
+    /// Solving every stage (all levels), summed over stages.
+    pub solve_us: Quantiles,
+    /// Backend iterations per tick, summed over stages and levels.
+    pub iterations: Quantiles,
+    /// Per stage: `{build_us, solve_us}`.
+    pub stages: BTreeMap<String, StageBench>,
+    /// Largest `|q̇ − q̇_dense|` over every stage's first-level QP.
+    pub max_abs_dq: f64,
+    /// Largest relative objective gap to the dense backend.
+    pub max_objective_gap: f64,
+    /// Largest constraint violation of this backend's answers.
+    pub max_violation: f64,
+    /// Ticks whose solve failed.
+    pub failed_ticks: usize,
+}
+
+/// One stage's timing.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StageBench {
+    /// Building its QP.
+    pub build_us: Quantiles,
+    /// Solving it.
+    pub solve_us: Quantiles,
+}
+
+/// The whole report (`--json`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BenchReport {
+    /// The spec's name.
+    pub spec: String,
+    /// Ticks per backend.
+    pub ticks: usize,
+    /// Where it ran.
+    pub machine: String,
+    /// Per backend.
+    pub backends: BTreeMap<String, BackendBench>,
+}
+
+/// Runs `ticks` ticks of `loaded` with each of `backends`.
+pub fn bench(
+    loaded: &LoadedSpec,
+    backends: &[Backend],
+    ticks: usize,
+    registry: &Registry,
+) -> Result<BenchReport, String> {
+    let mut out = BTreeMap::new();
+    let wrench = WrenchInput::new(loaded).map_err(|e| e.to_string())?;
+    let dt = 1.0 / loaded.spec.scenario.rate;
+    for &backend in backends {
+        let mut spec = loaded.clone();
+        let name = Backend::ALL
+            .iter()
+            .find(|(_, b)| *b == backend)
+            .map_or("?", |(n, _)| *n);
+        spec.spec.solver.backend = name.to_string();
+        let mut c = Controller::new(&spec, registry).map_err(|e| e.to_string())?;
+        let mut q = c.initial_positions();
+        let (mut tick_us, mut kin_us, mut build_us, mut solve_us, mut iters) =
+            (vec![], vec![], vec![], vec![], vec![]);
+        let mut per_stage: BTreeMap<String, (Vec<f64>, Vec<f64>)> = BTreeMap::new();
+        let (mut max_dq, mut max_gap, mut max_violation, mut failed) =
+            (0.0f64, 0.0f64, 0.0f64, 0usize);
+        let mut reference = Backend::Dense.solver().map_err(|e| e.to_string())?;
+        let mut own = backend.solver().map_err(|e| e.to_string())?;
+        for k in 0..ticks {
+            let t = k as f64 * dt;
+            let started = Instant::now();
+            let result = c.step(q.as_slice(), &wrench.at(t), t);
+            let elapsed = started.elapsed().as_secs_f64() * 1e6;
+            let Ok(tick) = result else {
+                failed += 1;
+                continue;
+            };
+            tick_us.push(elapsed);
+            kin_us.push(tick.kinematics_time.as_secs_f64() * 1e6);
+            let (mut b, mut s, mut it) = (0.0, 0.0, 0.0);
+            for st in &tick.stack.stages {
+                let (sb, ss) = (
+                    st.build_time.as_secs_f64() * 1e6,
+                    st.solve_time().as_secs_f64() * 1e6,
+                );
+                b += sb;
+                s += ss;
+                it += st
+                    .solutions
+                    .iter()
+                    .map(|x| f64::from(x.iterations))
+                    .sum::<f64>();
+                let e = per_stage.entry(st.name.clone()).or_default();
+                e.0.push(sb);
+                e.1.push(ss);
+            }
+            build_us.push(b);
+            solve_us.push(s);
+            iters.push(it);
+            // Accuracy on the same QPs, outside the timing.
+            for (_, qp) in c.stage_problems(&tick).map_err(|e| e.to_string())? {
+                let (Ok(mine), Ok(exact)) = (own.solve(&qp), reference.solve(&qp)) else {
+                    continue;
+                };
+                max_dq = max_dq.max((&mine.x - &exact.x).amax());
+                max_gap = max_gap
+                    .max((mine.objective - exact.objective).abs() / exact.objective.abs().max(1.0));
+                max_violation = max_violation.max(qp.violation(&mine.x));
+            }
+            q += tick.joint_velocities() * dt;
+        }
+        let stages = per_stage
+            .into_iter()
+            .map(|(n, (b, s))| {
+                (
+                    n,
+                    StageBench {
+                        build_us: Quantiles::of(&b),
+                        solve_us: Quantiles::of(&s),
+                    },
+                )
+            })
+            .collect();
+        out.insert(
+            name.to_string(),
+            BackendBench {
+                tick_us: Quantiles::of(&tick_us),
+                kinematics_us: Quantiles::of(&kin_us),
+                build_us: Quantiles::of(&build_us),
+                solve_us: Quantiles::of(&solve_us),
+                iterations: Quantiles::of(&iters),
+                stages,
+                max_abs_dq: max_dq,
+                max_objective_gap: max_gap,
+                max_violation,
+                failed_ticks: failed,
+            },
+        );
+    }
+    let cpus = std::thread::available_parallelism().map_or(0, |n| n.get());
+    Ok(BenchReport {
+        spec: loaded.spec.name.clone(),
+        ticks,
+        machine: format!(
+            "{} {}, {cpus} logical CPUs",
+            std::env::consts::ARCH,
+            std::env::consts::OS
+        ),
+        backends: out,
+    })
+}
+
+/// The report as a table (medians and 99th percentiles, µs).
+pub fn table(r: &BenchReport) -> String {
+    let mut s = format!(
+        "{}: {} ticks per backend on {}\n",
+        r.spec, r.ticks, r.machine
+    );
+    s += "| backend | tick p50 | tick p90 | tick p99 | tick max | kinematics p50 | build p50 | solve p50 | iterations p50 | max abs dq vs dense | max objective gap | max violation | failed ticks |\n";
+    s += "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+    for (name, b) in &r.backends {
+        let _ = writeln!(
+            s,
+            "| {name} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} | {:.0} | {:.1e} | {:.1e} | {:.1e} | {} |",
+            b.tick_us.p50, b.tick_us.p90, b.tick_us.p99, b.tick_us.max, b.kinematics_us.p50, b.build_us.p50, b.solve_us.p50,
+            b.iterations.p50, b.max_abs_dq, b.max_objective_gap, b.max_violation, b.failed_ticks
+        );
+    }
+    s
+}

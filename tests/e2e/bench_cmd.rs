@@ -1,0 +1,73 @@
+//! `qpstack bench` follows its interface: a table on stdout, the JSON report
+//! with every field, and the dense backend as the accuracy reference.
+
+use crate::{qpstack, scratch_dir, spec_path};
+
+#[test]
+fn bench_reports_every_backend_in_the_contract_format() {
+    let json = scratch_dir("bench").join("bench.json");
+    let spec = spec_path("pr2_vkc");
+    let out = qpstack(&[
+        "bench",
+        spec.to_str().unwrap(),
+        "--ticks",
+        "20",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(out.success, "{}", String::from_utf8_lossy(&out.stderr));
+    let table = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        table.contains("| dense |") && table.contains("| clarabel |"),
+        "{table}"
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(report["spec"], "pr2_vkc");
+    assert_eq!(report["ticks"], 20);
+    assert!(report["machine"].is_string());
+    for (name, b) in report["backends"].as_object().unwrap() {
+        for key in ["tick_us", "kinematics_us", "build_us", "solve_us"] {
+            for q in ["p50", "p90", "p99", "max"] {
+                assert!(b[key][q].as_f64().unwrap() >= 0.0, "{name}.{key}.{q}");
+            }
+        }
+        for key in ["max_abs_dq", "max_objective_gap", "max_violation"] {
+            assert!(b[key].is_number(), "{name}.{key}");
+        }
+        assert!(
+            b["max_objective_gap"].as_f64().unwrap() < 1e-6,
+            "{name} reaches the dense optimum"
+        );
+        assert!(b["max_violation"].as_f64().unwrap() < 1e-7, "{name}");
+    }
+    assert_eq!(report["backends"]["dense"]["max_abs_dq"], 0.0);
+}
+
+#[test]
+fn bench_takes_a_backend_list_and_refuses_an_unknown_one() {
+    let spec = spec_path("pr2_naive");
+    let out = qpstack(&[
+        "bench",
+        spec.to_str().unwrap(),
+        "--ticks",
+        "5",
+        "--solvers",
+        "dense",
+    ]);
+    assert!(out.success);
+    let table = String::from_utf8(out.stdout).unwrap();
+    assert!(table.contains("| dense |") && !table.contains("| clarabel |"));
+    let bad = qpstack(&[
+        "bench",
+        spec.to_str().unwrap(),
+        "--solvers",
+        "dense,qpoases",
+    ]);
+    assert!(
+        !bad.success
+            && String::from_utf8(bad.stderr)
+                .unwrap()
+                .contains("no solver backend named `qpoases`")
+    );
+}
