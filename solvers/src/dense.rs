@@ -8,17 +8,21 @@
 //! the active set exactly (Cholesky of `P`, then of `NᵀP⁻¹N`), so the answer
 //! is exact to rounding where the optimum is unique.
 //!
-//! `P` must be positive definite. A positive *semi*definite `P` (a level of
-//! slacks alone) is solved with `P + δI`, `δ = 1e-10 · max Pᵢᵢ`, which picks
-//! the least-norm optimum up to that damping; a `P` that is not PSD was
-//! already refused by [`QpProblem::new`].
+//! A positive *semi*definite `P` (a priority level of slacks alone) is
+//! solved by proximal-point iterations on `P + δI`, `δ = 1e-8 · max Pᵢᵢ`,
+//! which converge to an optimum (the one nearest the origin along `P`'s null
+//! space); steps that stop shrinking mean the problem is unbounded. A `P`
+//! that is not PSD was already refused by [`QpProblem::new`].
 
 use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 use qpstack_core::{QpProblem, QpSolution, QpSolver, QpStatus, SolveError};
 use std::time::Instant;
 
 /// Relative damping added to a singular `P`.
-const DAMPING: f64 = 1e-10;
+const DAMPING: f64 = 1e-8;
+
+/// Proximal-point steps allowed on a semidefinite `P`.
+const PROXIMAL_STEPS: usize = 200;
 
 /// Settings of the dense backend.
 #[derive(Debug, Clone, PartialEq)]
@@ -67,6 +71,80 @@ impl QpSolver for Dense {
 
     fn solve(&mut self, qp: &QpProblem) -> Result<QpSolution, SolveError> {
         let start = Instant::now();
+        let failed = |reason: String| SolveError::Failed {
+            backend: "dense",
+            reason,
+            problem: Box::new(qp.clone()),
+        };
+        let (chol, damping) =
+            factor(qp.p()).ok_or_else(|| failed("P could not be factored".into()))?;
+        let p_used = qp.p() + DMatrix::identity(qp.n(), qp.n()) * damping;
+        let (x, iterations, status) = if damping == 0.0 {
+            let (x, it) = self.active_set(qp, (&p_used, &chol), qp.q())?;
+            (x, it, QpStatus::Solved)
+        } else {
+            // A semidefinite P: proximal-point iterations on the damped
+            // problem, min ½xᵀPx + qᵀx + ½δ‖x − x_k‖², which converge to an
+            // optimum of the real one; iterates running off to infinity mean
+            // the cost falls without bound along P's null space.
+            let mut x = DVector::zeros(qp.n());
+            let mut iterations = 0;
+            let mut converged = false;
+            for _ in 0..PROXIMAL_STEPS {
+                let (next, it) = self.active_set(qp, (&p_used, &chol), &(qp.q() - &x * damping))?;
+                iterations += it;
+                let step = (&next - &x).amax();
+                let gain = qp.objective(&x) - qp.objective(&next);
+                x = next;
+                if x.amax() > 1e7 * (1.0 + qp.q().amax()) {
+                    return Err(SolveError::Unbounded {
+                        backend: "dense",
+                        problem: Box::new(qp.clone()),
+                    });
+                }
+                // Converged when x stops moving or the cost stops falling.
+                if step <= 1e-12 * (1.0 + x.amax())
+                    || gain.abs() <= 1e-15 * (1.0 + qp.objective(&x).abs())
+                {
+                    converged = true;
+                    break;
+                }
+            }
+            // Every proximal iterate is feasible; one still moving after all
+            // the steps is returned as almost solved.
+            let status = if converged {
+                QpStatus::Solved
+            } else {
+                QpStatus::AlmostSolved
+            };
+            (x, iterations, status)
+        };
+        // Never hand back a wrong answer: a point the active set lost track of
+        // on an ill-conditioned problem is a failure, not a solution.
+        let violation = qp.violation(&x);
+        if violation.is_nan() || violation > 1e-7 * (1.0 + x.amax()) {
+            return Err(failed(format!(
+                "lost feasibility (violation {violation:e}) on an ill-conditioned problem"
+            )));
+        }
+        Ok(QpSolution {
+            objective: qp.objective(&x),
+            x,
+            status,
+            iterations,
+            solve_time: start.elapsed(),
+        })
+    }
+}
+
+impl Dense {
+    /// The Goldfarb–Idnani iterations for `½xᵀPx + linearᵀx` with `P = LLᵀ` in `chol`.
+    fn active_set(
+        &self,
+        qp: &QpProblem,
+        (p_mat, chol): (&DMatrix<f64>, &Cholesky<f64, Dyn>),
+        linear: &DVector<f64>,
+    ) -> Result<(DVector<f64>, u32), SolveError> {
         let (n, m) = (qp.n(), qp.m());
         let (a, l, u) = (qp.a(), qp.l(), qp.u());
         let failed = |reason: String| SolveError::Failed {
@@ -78,9 +156,7 @@ impl QpSolver for Dense {
             backend: "dense",
             problem: Box::new(qp.clone()),
         };
-        let (chol, damping) =
-            factor(qp.p()).ok_or_else(|| failed("P could not be factored".into()))?;
-        let mut x = -chol.solve(qp.q());
+        let mut x = -chol.solve(linear);
         let mut active: Vec<Active> = Vec::new();
         let mut multipliers: Vec<f64> = Vec::new();
         let tol = self.settings.tolerance;
@@ -119,7 +195,7 @@ impl QpSolver for Dense {
             let mut added = 0.0;
             // Partial steps drop constraints until the new one can be added.
             loop {
-                let (z, r) = directions(&chol, a, &active, &normal)
+                let (z, r) = directions(p_mat, chol, a, &active, &normal)
                     .ok_or_else(|| failed("the active set became singular".into()))?;
                 let slack = normal.dot(&x) - bound;
                 // Dual step: the largest t keeping inequality multipliers ≥ 0.
@@ -134,11 +210,10 @@ impl QpSolver for Dense {
                         }
                     }
                 }
-                // zᵀn = nᵀHn ≤ nᵀP⁻¹n: below 1e-12 of it, n is (numerically)
-                // a combination of the active normals and z is zero.
+                // z is zero when n is a combination of the active normals
+                // (measured in plain Euclidean terms, not through P⁻¹).
                 let zn = z.dot(&normal);
-                let scale = chol.solve(&normal).dot(&normal);
-                let t2 = if zn > 1e-12 * scale {
+                let t2 = if !dependent(a, &active, &normal) && zn > 0.0 {
                     -slack / zn
                 } else {
                     f64::INFINITY
@@ -174,22 +249,7 @@ impl QpSolver for Dense {
                 }
             }
         }
-        // With a damped P, the answer is an optimum of the real problem only
-        // if the damping's pull δx is negligible; a large one means the cost
-        // falls without bound along P's null space.
-        if damping * x.amax() > 1e-6 * (1.0 + qp.q().amax()) {
-            return Err(SolveError::Unbounded {
-                backend: "dense",
-                problem: Box::new(qp.clone()),
-            });
-        }
-        Ok(QpSolution {
-            objective: qp.objective(&x),
-            x,
-            status: QpStatus::Solved,
-            iterations: iterations as u32,
-            solve_time: start.elapsed(),
-        })
+        Ok((x, iterations as u32))
     }
 }
 
@@ -207,27 +267,45 @@ fn factor(p: &DMatrix<f64>) -> Option<(Cholesky<f64, Dyn>, f64)> {
     damped.cholesky().map(|c| (c, delta))
 }
 
-/// The primal direction `z = H n` and the dual one `r = N* n` for the active set.
+/// The primal direction `z = H n` and the dual one `r = N* n` for the
+/// active set, from the KKT system `[P N; Nᵀ 0][z; r] = [n; 0]` (LU with
+/// pivoting: stable even when `P` is damped and badly conditioned).
 fn directions(
+    p: &DMatrix<f64>,
     chol: &Cholesky<f64, Dyn>,
     a: &DMatrix<f64>,
     active: &[Active],
     normal: &DVector<f64>,
 ) -> Option<(DVector<f64>, DVector<f64>)> {
-    let pinv_n = chol.solve(normal);
     if active.is_empty() {
-        return Some((pinv_n, DVector::zeros(0)));
+        return Some((chol.solve(normal), DVector::zeros(0)));
     }
-    let big_n = DMatrix::from_fn(a.ncols(), active.len(), |i, j| {
-        a[(active[j].row, i)] * active[j].sign
-    });
-    let pinv_big_n = chol.solve(&big_n);
-    let gram = big_n.transpose() * &pinv_big_n;
-    let gram_chol = gram.clone().cholesky()?;
-    // r = (NᵀP⁻¹N)⁻¹ NᵀP⁻¹ n, z = P⁻¹n − P⁻¹N r.
-    let r = gram_chol.solve(&(big_n.transpose() * &pinv_n));
-    let z = pinv_n - pinv_big_n * &r;
-    Some((z, r))
+    let (n, k) = (a.ncols(), active.len());
+    let mut kkt = DMatrix::zeros(n + k, n + k);
+    kkt.view_mut((0, 0), (n, n)).copy_from(p);
+    for (j, c) in active.iter().enumerate() {
+        for i in 0..n {
+            let v = a[(c.row, i)] * c.sign;
+            kkt[(i, n + j)] = v;
+            kkt[(n + j, i)] = v;
+        }
+    }
+    let mut rhs = DVector::zeros(n + k);
+    rhs.rows_mut(0, n).copy_from(normal);
+    let sol = kkt.lu().solve(&rhs)?;
+    Some((sol.rows(0, n).into_owned(), sol.rows(n, k).into_owned()))
+}
+
+/// Whether `normal` lies in the span of the active normals (to 1e-10).
+fn dependent(a: &DMatrix<f64>, active: &[Active], normal: &DVector<f64>) -> bool {
+    if active.is_empty() {
+        return false;
+    }
+    let big_n = DMatrix::from_fn(a.ncols(), active.len(), |i, j| a[(active[j].row, i)]);
+    let Some(qr_solution) = big_n.clone().svd(true, true).solve(normal, 1e-12).ok() else {
+        return false;
+    };
+    (normal - &big_n * qr_solution).norm() <= 1e-10 * normal.norm()
 }
 
 /// The most violated inequality side not already active, signed so it reads `nᵀx ≥ b`.

@@ -86,7 +86,7 @@ fn every_backend_finds_the_known_optimum() {
             // The active-set method is exact to rounding (condition numbers here
             // reach ~1e4): it is the reference the others are measured against.
             if name == "dense" {
-                assert!(dx < 1e-8, "dense seed {seed}: |x − x*| = {dx:e}");
+                assert!(dx < 1e-9, "dense seed {seed}: |x − x*| = {dx:e}");
             }
             worst_dx = worst_dx.max(dx);
         }

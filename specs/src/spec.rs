@@ -320,7 +320,7 @@ pub enum ManipulabilitySpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SolverSpec {
-    /// `dense` (default), `clarabel` or `osqp`.
+    /// `dense` (default), `clarabel` or `osqp` (a build with the `osqp` feature).
     #[serde(default = "dense")]
     pub backend: String,
 }

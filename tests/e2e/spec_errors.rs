@@ -109,10 +109,10 @@ fn a_misspelt_frame_joint_group_or_chain_names_the_closest_one() {
         ),
         (
             "backend",
-            "backend: \"clarabel\"",
-            "backend: \"clarabl\"",
-            "no solver backend named `clarabl`",
-            "`\"clarabel\"`",
+            "backend: \"dense\"",
+            "backend: \"dens\"",
+            "no solver backend named `dens`",
+            "`\"dense\"`",
         ),
     ];
     for (test, from, to, what, help) in cases {
