@@ -145,7 +145,11 @@ impl QpProblem {
                 b: p[(col, row)],
             });
         }
-        if n > 0 {
+        // PSD to 1e-10 of P's scale ⇔ P + 1e-10·scale·I is positive
+        // definite: one Cholesky, far cheaper than eigenvalues; those are
+        // computed only to report a failure.
+        let shifted = &p + DMatrix::identity(n, n) * (1e-10 * scale.max(f64::MIN_POSITIVE));
+        if n > 0 && shifted.cholesky().is_none() {
             let min_eigenvalue = p.clone().symmetric_eigenvalues().min();
             if min_eigenvalue < -1e-10 * scale {
                 return Err(QpError::NotConvex { min_eigenvalue });

@@ -1,0 +1,61 @@
+//! One control tick of the shipped VKC spec, and its parts: building the
+//! stages' QPs, and each backend solving the arms stage's first-level QP.
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)] // a bench harness
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use qpstack_solvers::Backend;
+use qpstack_specs::controller::Controller;
+use qpstack_specs::load::load_spec;
+use qpstack_specs::registry::Registry;
+use qpstack_specs::scenario::WrenchInput;
+
+fn spec() -> qpstack_specs::load::LoadedSpec {
+    load_spec(
+        concat!(env!("CARGO_MANIFEST_DIR"), "/pr2_vkc.ron").as_ref(),
+        &[],
+    )
+    .unwrap()
+}
+
+fn vkc_tick(c: &mut Criterion) {
+    let spec = spec();
+    let wrench = WrenchInput::new(&spec).unwrap();
+    for (name, _) in Backend::built() {
+        let mut s = spec.clone();
+        s.spec.solver.backend = name.to_string();
+        let mut controller = Controller::new(&s, &Registry::new()).unwrap();
+        let q = controller.initial_positions();
+        let mut k = 0usize;
+        c.bench_function(&format!("pr2_vkc_tick_{name}"), |b| {
+            b.iter(|| {
+                // The same state, time moving on (the admittance restarts each tick).
+                k += 1;
+                let t = k as f64 * 0.005;
+                black_box(controller.step(q.as_slice(), &wrench.at(1.0), t).unwrap());
+            })
+        });
+    }
+}
+
+fn stage_solves(c: &mut Criterion) {
+    let spec = spec();
+    let wrench = WrenchInput::new(&spec).unwrap();
+    let mut controller = Controller::new(&spec, &Registry::new()).unwrap();
+    let q = controller.initial_positions();
+    let tick = controller.step(q.as_slice(), &wrench.at(1.0), 0.0).unwrap();
+    let problems = controller.stage_problems(&tick).unwrap();
+    c.bench_function("pr2_vkc_build_stage_qps", |b| {
+        b.iter(|| black_box(controller.stage_problems(&tick).unwrap()))
+    });
+    for (stage, qp) in &problems {
+        for (name, backend) in Backend::built() {
+            let mut solver = backend.solver().unwrap();
+            c.bench_function(&format!("pr2_vkc_{stage}_level0_solve_{name}"), |b| {
+                b.iter(|| black_box(solver.solve(qp).unwrap()))
+            });
+        }
+    }
+}
+
+criterion_group!(benches, vkc_tick, stage_solves);
+criterion_main!(benches);
