@@ -199,3 +199,85 @@ impl DualArm {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn diag(v: &[f64]) -> DMatrix<f64> {
+        DMatrix::from_diagonal(&DVector::from_column_slice(v))
+    }
+
+    /// A random-looking rotation of `m` (so the tests are not axis-aligned only).
+    fn rotated(m: &DMatrix<f64>) -> DMatrix<f64> {
+        let r = nalgebra::Rotation3::from_euler_angles(0.3, -0.7, 1.1);
+        let r = DMatrix::from_column_slice(3, 3, r.matrix().as_slice());
+        &r * m * r.transpose()
+    }
+
+    #[test]
+    fn equal_ellipsoids_intersect_in_themselves() {
+        // vol(E ∩ E)/vol(B) = √det M exactly, whatever the samples.
+        let samples = ball_samples(3, 2000);
+        let m = rotated(&diag(&[4.0, 0.25, 1.5]));
+        let v = ellipsoid_intersection(&m, &m, &samples);
+        assert!((v - m.determinant().sqrt()).abs() < 1e-12, "{v}");
+        let s6 = ball_samples(6, 2000);
+        let m6 = diag(&[2.0, 1.0, 0.5, 3.0, 0.2, 1.0]);
+        assert!((ellipsoid_intersection(&m6, &m6, &s6) - m6.determinant().sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn an_ellipsoid_inside_another_is_their_intersection() {
+        let samples = ball_samples(3, 2000);
+        let inner = rotated(&diag(&[0.5, 0.2, 0.3]));
+        let outer = rotated(&diag(&[2.0, 1.0, 1.5]));
+        let expected = inner.determinant().sqrt();
+        for (a, b) in [(&inner, &outer), (&outer, &inner)] {
+            let v = ellipsoid_intersection(a, b, &samples);
+            assert!((v - expected).abs() < 1e-12, "{v} vs {expected}");
+        }
+    }
+
+    #[test]
+    fn crossing_axis_aligned_ellipsoids_match_a_fine_grid() {
+        // Semi-axes (2, 0.5, 1) and (0.5, 2, 1): a fine grid over the box
+        // [−2, 2]³ counts the points inside both.
+        let (a, b) = ([2.0, 0.5, 1.0], [0.5, 2.0, 1.0]);
+        let m1 = diag(&a.map(|x: f64| x * x));
+        let m2 = diag(&b.map(|x: f64| x * x));
+        let k = 200;
+        let h = 4.0 / k as f64;
+        let mut inside = 0usize;
+        for i in 0..k {
+            for j in 0..k {
+                for l in 0..k {
+                    let p = [
+                        -2.0 + (i as f64 + 0.5) * h,
+                        -2.0 + (j as f64 + 0.5) * h,
+                        -2.0 + (l as f64 + 0.5) * h,
+                    ];
+                    let e = |s: [f64; 3]| (0..3).map(|d| (p[d] / s[d]).powi(2)).sum::<f64>() <= 1.0;
+                    if e(a) && e(b) {
+                        inside += 1;
+                    }
+                }
+            }
+        }
+        let grid = inside as f64 * h * h * h / (4.0 / 3.0 * std::f64::consts::PI);
+        let estimate = ellipsoid_intersection(&m1, &m2, &ball_samples(3, 4096));
+        assert!(
+            (estimate - grid).abs() < 0.03 * grid,
+            "Monte Carlo {estimate} vs grid {grid}"
+        );
+    }
+
+    #[test]
+    fn a_flat_ellipsoid_has_no_volume() {
+        let samples = ball_samples(3, 100);
+        assert_eq!(
+            ellipsoid_intersection(&diag(&[1.0, 1.0, 0.0]), &diag(&[1.0; 3]), &samples),
+            0.0
+        );
+    }
+}
