@@ -5,6 +5,7 @@
 use crate::controller::Controller;
 use crate::load::LoadedSpec;
 use crate::registry::Registry;
+use crate::runner::percentiles;
 use crate::scenario::WrenchInput;
 use qpstack_solvers::Backend;
 use serde::Serialize;
@@ -27,19 +28,8 @@ pub struct Quantiles {
 
 impl Quantiles {
     fn of(v: &[f64]) -> Self {
-        let mut s = v.to_vec();
-        s.sort_by(f64::total_cmp);
-        let at = |p: f64| {
-            s.get(((s.len() as f64 - 1.0) * p).round() as usize)
-                .copied()
-                .unwrap_or(0.0)
-        };
-        Self {
-            p50: at(0.5),
-            p90: at(0.9),
-            p99: at(0.99),
-            max: at(1.0),
-        }
+        let [p50, p90, p99, max] = percentiles(v, [0.5, 0.9, 0.99, 1.0]);
+        Self { p50, p90, p99, max }
     }
 }
 

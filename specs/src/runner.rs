@@ -105,21 +105,22 @@ pub struct Percentiles {
     pub max: f64,
 }
 
+/// The nearest-rank percentiles `ps` (fractions) of `v`; 0 for an empty `v`.
+pub fn percentiles<const N: usize>(v: &[f64], ps: [f64; N]) -> [f64; N] {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    ps.map(|p| {
+        s.get(((s.len() as f64 - 1.0) * p).round() as usize)
+            .copied()
+            .unwrap_or(0.0)
+    })
+}
+
 impl Percentiles {
     /// Percentiles of `v` (nearest rank).
     pub fn of(v: &[f64]) -> Self {
-        let mut s = v.to_vec();
-        s.sort_by(f64::total_cmp);
-        let at = |p: f64| {
-            s.get(((s.len() as f64 - 1.0) * p).round() as usize)
-                .copied()
-                .unwrap_or(0.0)
-        };
-        Self {
-            p50: at(0.5),
-            p99: at(0.99),
-            max: at(1.0),
-        }
+        let [p50, p99, max] = percentiles(v, [0.5, 0.99, 1.0]);
+        Self { p50, p99, max }
     }
 }
 
