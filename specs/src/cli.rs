@@ -103,7 +103,7 @@ enum Command {
         /// {"P": [n rows of n], "q": [n], "A": [m rows of n], "l": [m], "u": [m]}; null = infinite bound.
         problem: PathBuf,
         /// The backend.
-        #[arg(long, default_value = "clarabel")]
+        #[arg(long, default_value = "dense")]
         solver: String,
     },
 }
