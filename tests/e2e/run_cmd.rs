@@ -182,3 +182,40 @@ fn a_run_that_cannot_start_fails_with_a_message_and_writes_nothing() {
                 .contains("cannot read the spec")
     );
 }
+
+#[test]
+fn wrench_inputs_add_up_and_a_measured_csv_is_interpolated() {
+    let dir = scratch_dir("wrench-csv");
+    std::fs::write(
+        dir.join("h.csv"),
+        "t,fx,fy,fz,tx,ty,tz\n0,0,0,0,0,0,0\n1,2,0,0,0,0,-1\n2,2,4,0,0,0,-1\n",
+    )
+    .unwrap();
+    let spec = std::fs::read_to_string(spec_path("pr2_vkc")).unwrap();
+    let start = spec.find("wrench: [").unwrap();
+    let close = "\n        ],";
+    let end = start + spec[start..].find(close).unwrap() + close.len();
+    let inputs = "wrench: [Csv(\"h.csv\"), Step(at: 1.5, value: [0, 0, 1, 0, 0, 0]), Ramp(start: 0, end: 2, value: [0, 0, 0, 0, 2, 0])],";
+    let path = dir.join("csv.ron");
+    std::fs::write(&path, format!("{}{inputs}{}", &spec[..start], &spec[end..])).unwrap();
+    let loaded = qpstack_specs::load::load_spec(&path, &[]).unwrap();
+    let h = qpstack_specs::scenario::WrenchInput::new(&loaded).unwrap();
+    let at = |t: f64| h.at(t);
+    assert_eq!(at(0.5)[0], 1.0, "halfway between the first two rows");
+    assert_eq!(at(0.5)[5], -0.5);
+    assert_eq!(at(1.75)[1], 3.0);
+    assert_eq!(at(1.75)[2], 1.0, "the step is on");
+    assert_eq!(at(1.0)[4], 1.0, "the ramp is halfway");
+    assert_eq!(at(9.0)[1], 4.0, "the last row is held");
+    assert_eq!(at(9.0)[4], 2.0);
+    // A CSV with the wrong header is refused with the reason.
+    std::fs::write(dir.join("h.csv"), "time,fx\n0,1\n").unwrap();
+    let loaded = qpstack_specs::load::load_spec(&path, &[]).unwrap();
+    let err = qpstack_specs::scenario::WrenchInput::new(&loaded)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("the header must be `t,fx,fy,fz,tx,ty,tz`"),
+        "{err}"
+    );
+}
