@@ -46,12 +46,17 @@ impl Default for DenseSettings {
 #[derive(Debug, Clone, Default)]
 pub struct Dense {
     settings: DenseSettings,
+    /// The last solve's size and active inequalities, tried first next time.
+    warm: Option<(usize, usize, Vec<Active>)>,
 }
 
 impl Dense {
     /// A backend with these settings.
     pub fn new(settings: DenseSettings) -> Self {
-        Self { settings }
+        Self {
+            settings,
+            warm: None,
+        }
     }
 }
 
@@ -140,7 +145,7 @@ impl QpSolver for Dense {
 impl Dense {
     /// The Goldfarb–Idnani iterations for `½xᵀPx + linearᵀx` with `P = LLᵀ` in `chol`.
     fn active_set(
-        &self,
+        &mut self,
         qp: &QpProblem,
         (p_mat, chol): (&DMatrix<f64>, &Cholesky<f64, Dyn>),
         linear: &DVector<f64>,
@@ -171,6 +176,10 @@ impl Dense {
         let mut met: Vec<(usize, f64)> = Vec::new();
         // Equalities first, each added with the sign that makes it violated.
         let mut pending_equalities: Vec<usize> = (0..m).filter(|&r| l[r] == u[r]).collect();
+        let mut warm_start = match &self.warm {
+            Some((wn, wm, set)) if *wn == n && *wm == m => set.clone(),
+            _ => Vec::new(),
+        };
         loop {
             iterations += 1;
             if iterations > limit {
@@ -185,7 +194,25 @@ impl Dense {
                     equality: true,
                 })
             } else {
-                most_violated(qp, &x, &active, &met, tol)
+                // Warm start: the last solve's active constraints first (the
+                // choice of violated constraint to add never changes the
+                // optimum GI reaches, only how fast it gets there).
+                let ax = a * &x;
+                let violated = |c: &Active| {
+                    let (v, b) = if c.sign > 0.0 {
+                        (l[c.row] - ax[c.row], l[c.row])
+                    } else {
+                        (ax[c.row] - u[c.row], u[c.row])
+                    };
+                    v > tol * (1.0 + b.abs())
+                };
+                warm_start
+                    .iter()
+                    .position(|c| {
+                        violated(c) && !active.contains(c) && !met.contains(&(c.row, c.sign))
+                    })
+                    .map(|i| warm_start.remove(i))
+                    .or_else(|| most_violated(qp, &x, &active, &met, tol))
             };
             let Some(p) = next else {
                 break;
@@ -249,6 +276,7 @@ impl Dense {
                 }
             }
         }
+        self.warm = Some((n, m, active.into_iter().filter(|c| !c.equality).collect()));
         Ok((x, iterations as u32))
     }
 }
