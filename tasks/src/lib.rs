@@ -10,7 +10,7 @@
 //! | frame pose / position / orientation tracking | [`frame`] | Sec. IV-D.2 (feed-forward) |
 //! | admittance law, master chain, naive formulation | [`admittance`] | (4), (7), (6), (5) |
 //! | closed-loop orientation and translation | [`closed_loop`] | (2), (3) |
-//! | coordination with a virtual chain | [`coordination`] | (8) |
+//! | coordination with a virtual chain | [`mod@coordination`] | (8) |
 //! | manipulability (objective) | [`manipulability`] | (9) |
 //! | base obstacle keep-out | [`obstacle`] | (10) |
 //! | end-effector height | [`height`] | (11) |
