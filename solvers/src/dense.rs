@@ -93,13 +93,16 @@ impl QpSolver for Dense {
             // optimum of the real one; iterates running off to infinity mean
             // the cost falls without bound along P's null space.
             let mut x = DVector::zeros(qp.n());
+            let mut f_x = 0.0;
             let mut iterations = 0;
             let mut converged = false;
             for _ in 0..PROXIMAL_STEPS {
                 let (next, it) = self.active_set(qp, (&p_used, &chol), &(qp.q() - &x * damping))?;
                 iterations += it;
                 let step = (&next - &x).amax();
-                let gain = qp.objective(&x) - qp.objective(&next);
+                let f_next = qp.objective(&next);
+                let gain = f_x - f_next;
+                f_x = f_next;
                 x = next;
                 if x.amax() > 1e7 * (1.0 + qp.q().amax()) {
                     return Err(SolveError::Unbounded {
@@ -197,7 +200,11 @@ impl Dense {
                 // Warm start: the last solve's active constraints first (the
                 // choice of violated constraint to add never changes the
                 // optimum GI reaches, only how fast it gets there).
-                let ax = a * &x;
+                let ax = if warm_start.is_empty() {
+                    DVector::zeros(0)
+                } else {
+                    a * &x
+                };
                 let violated = |c: &Active| {
                     let (v, b) = if c.sign > 0.0 {
                         (l[c.row] - ax[c.row], l[c.row])
