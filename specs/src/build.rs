@@ -41,8 +41,6 @@ pub struct Built {
     pub grasp: Option<Grasp>,
     /// Virtual chains that follow the grasp's `F_v`.
     pub following: Vec<usize>,
-    /// The backend.
-    pub backend: Backend,
 }
 
 /// Names resolved against a spec and its robot, for library and custom tasks.
@@ -222,7 +220,6 @@ pub fn build(loaded: &LoadedSpec, registry: &Registry) -> Result<Built, SpecErro
         stages,
         grasp,
         following,
-        backend,
     })
 }
 

@@ -31,7 +31,6 @@ use qpstack_core::spatial::Wrench;
 use qpstack_core::stage::{StackResult, StageError};
 use qpstack_core::vkc::virtual_end_effector;
 use qpstack_core::{Context, Inputs, KinematicsError, QpProblem, Stack, World};
-use qpstack_solvers::Backend;
 use std::time::{Duration, Instant};
 use thiserror::Error;
 
@@ -86,7 +85,6 @@ pub struct Controller {
     last: Option<(f64, DVector<f64>)>,
     inputs: Inputs,
     initial: DVector<f64>,
-    backend: Backend,
 }
 
 impl Controller {
@@ -104,7 +102,6 @@ impl Controller {
             last: None,
             inputs: Inputs::at(0.0),
             initial,
-            backend: built.backend,
         })
     }
 
@@ -126,11 +123,6 @@ impl Controller {
     /// The stack.
     pub fn stack(&self) -> &Stack {
         &self.stack
-    }
-
-    /// The backend the stages use.
-    pub fn backend(&self) -> Backend {
-        self.backend
     }
 
     /// The backend's name.

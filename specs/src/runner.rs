@@ -244,10 +244,10 @@ pub fn run(
         .collect();
     // Task columns, and which tasks are obstacles (their distance is recorded too).
     let mut task_names = Vec::new();
-    for (s, st) in spec.stages.iter().enumerate() {
+    for st in &spec.stages {
         for t in &st.tasks {
             let obstacle = matches!(t.kind, TaskKind::Obstacle { .. });
-            task_names.push((s, format!("{}/{}", st.name, t.name), obstacle));
+            task_names.push((format!("{}/{}", st.name, t.name), obstacle));
         }
     }
     let mut columns: Vec<String> = [
@@ -282,7 +282,7 @@ pub fn run(
     .iter()
     .map(|s| s.to_string())
     .collect();
-    for (_, name, obstacle) in &task_names {
+    for (name, obstacle) in &task_names {
         columns.push(format!("{name}/value"));
         columns.push(format!("{name}/score"));
         columns.push(format!("{name}/residual"));
@@ -390,7 +390,7 @@ pub fn run(
                 let report = tick
                     .as_ref()
                     .and_then(|tk| tk.stack.stages[s].task(&task.name));
-                let obstacle = task_names[index].2;
+                let obstacle = task_names[index].1;
                 match report {
                     Some(r) => {
                         let value = if r.value.len() == 1 {
@@ -429,11 +429,11 @@ pub fn run(
     let col = |n: &str| series.column(n).unwrap_or_default();
     let finite = |v: Vec<f64>| -> Vec<f64> { v.into_iter().filter(|x| x.is_finite()).collect() };
     let mut constraints = BTreeMap::new();
-    for (i, (_, name, _)) in task_names.iter().enumerate() {
+    for (i, (name, _)) in task_names.iter().enumerate() {
         let task = name.split_once('/').map_or(name.as_str(), |(_, t)| t);
         let shared = task_names
             .iter()
-            .filter(|(_, n, _)| n.split_once('/').map(|x| x.1) == Some(task))
+            .filter(|(n, _)| n.split_once('/').map(|x| x.1) == Some(task))
             .count()
             > 1;
         let key = if shared {
