@@ -172,6 +172,28 @@ pub struct Linearised {
 }
 
 impl Linearised {
+    /// A zero constraint of `dim` rows over `n` decision variables.
+    fn sized(dim: usize, n: usize) -> Self {
+        Self {
+            name: String::new(),
+            value: DVector::zeros(dim),
+            desired: DVector::zeros(dim),
+            gradient: DMatrix::zeros(dim, n),
+            lower: DVector::zeros(dim),
+            upper: DVector::zeros(dim),
+            relation: Relation::Equal,
+            weight: None,
+            level: 0,
+        }
+    }
+
+    /// Keeps the storage when the shape is unchanged (every tick but the first).
+    fn resize(&mut self, dim: usize, n: usize) {
+        if self.gradient.shape() != (dim, n) {
+            *self = Self::sized(dim, n);
+        }
+    }
+
     fn is_equality(&self) -> bool {
         self.relation == Relation::Equal
     }
@@ -193,7 +215,7 @@ impl Linearised {
 
 /// A stage's QP data at one instant: inspect it, or turn a level into a
 /// [`QpProblem`] with [`qp`](Self::qp).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct StageQp {
     /// The constraints, in the stage's order.
     pub constraints: Vec<Linearised>,
@@ -236,17 +258,16 @@ impl StageQp {
         let level = self.levels[index];
         let with_objectives = level >= self.objective_level;
         let n = self.n();
-        let fixed: Vec<&Linearised> = self
-            .constraints
-            .iter()
-            .zip(held)
-            .filter(|(c, h)| c.is_equality() && c.weight.is_some() && h.is_some())
-            .map(|(c, _)| c)
-            .collect();
-        let (offset, basis) = if fixed.is_empty() {
-            (DVector::zeros(n), DMatrix::identity(n, n))
+        let is_fixed = |(c, h): &(&Linearised, &Option<DVector<f64>>)| {
+            c.is_equality() && c.weight.is_some() && h.is_some()
+        };
+        // Without held equalities x = z: the products with N = I are skipped.
+        let reduced = self.constraints.iter().zip(held).any(|p| is_fixed(&p));
+        let (offset, basis) = if reduced {
+            let fixed = self.constraints.iter().zip(held).filter(is_fixed);
+            (previous.clone(), null_space(fixed.map(|(c, _)| c), n))
         } else {
-            (previous.clone(), null_space(&fixed, n))
+            (DVector::zeros(n), DMatrix::identity(n, n))
         };
         let widen = if index > 0 { HELD_TOLERANCE } else { 0.0 };
         let band = |b: f64| {
@@ -257,66 +278,83 @@ impl StageQp {
             }
         };
         let k = basis.ncols();
-        let own = |c: &Linearised| c.weight.is_some() && c.level == level;
-        let slacks: usize = self
-            .constraints
-            .iter()
-            .filter(|c| own(c) && !c.is_equality())
-            .map(|c| c.value.len())
-            .sum();
+        // What each constraint contributes at this level.
+        let role = |c: &Linearised, held: &Option<DVector<f64>>| match (c.weight, held) {
+            (None, _) => Role::Rows,
+            (Some(_), Some(_)) if c.is_equality() => Role::Eliminated,
+            (Some(_), Some(_)) => Role::HeldRows,
+            (Some(w), None) if c.level == level && c.is_equality() => Role::Cost(w),
+            (Some(w), None) if c.level == level => Role::SlackRows(w),
+            _ => Role::Later,
+        };
+        let (mut rows, mut slacks) = (n, 0);
+        for (c, h) in self.constraints.iter().zip(held) {
+            match role(c, h) {
+                Role::Rows | Role::HeldRows => rows += c.value.len(),
+                Role::SlackRows(_) => {
+                    rows += c.value.len();
+                    slacks += c.value.len();
+                }
+                _ => {}
+            }
+        }
         let width = k + slacks;
         let mut p = DMatrix::zeros(width, width);
         let mut q = DVector::zeros(width);
+        let mut a = DMatrix::zeros(rows, width);
+        let mut l = DVector::zeros(rows);
+        let mut u = DVector::zeros(rows);
         if with_objectives {
-            p.view_mut((0, 0), (k, k))
-                .copy_from(&(basis.transpose() * &self.hessian * &basis));
-            q.rows_mut(0, k)
-                .copy_from(&(basis.transpose() * (&self.hessian * &offset + &self.linear)));
-        }
-        let mut rows: Vec<(DVector<f64>, f64, f64)> = Vec::new();
-        for (i, &(lo, hi)) in self.bounds.iter().enumerate() {
-            let mut r = DVector::zeros(width);
-            r.rows_mut(0, k).copy_from(&basis.row(i).transpose());
-            let (lo, hi) = (lo - offset[i], hi - offset[i]);
-            rows.push((r, lo - band(lo), hi + band(hi)));
-        }
-        let mut slack_at = k;
-        for (c, held) in self.constraints.iter().zip(held) {
-            let gn = &c.gradient * &basis;
-            let gx = &c.gradient * &offset;
-            let (shift, with_slack) = match (c.weight, held) {
-                (None, _) => (None, false),
-                (Some(_), Some(_)) if c.is_equality() => continue,
-                (Some(_), Some(nu)) => (Some(nu), false),
-                (Some(w), None) if c.level == level => {
-                    if c.is_equality() {
-                        // w‖G(x* + Nz) − b‖² = ½zᵀ(2w(GN)ᵀGN)z − 2w(b − Gx*)ᵀGN z + const.
-                        let mut pv = p.view_mut((0, 0), (k, k));
-                        pv += gn.transpose() * &gn * (2.0 * w);
-                        let mut qv = q.rows_mut(0, k);
-                        qv -= gn.transpose() * (&c.lower - &gx) * (2.0 * w);
-                        continue;
-                    }
-                    (None, true)
-                }
-                _ => continue,
-            };
-            for r in 0..c.value.len() {
-                let mut row = DVector::zeros(width);
-                row.rows_mut(0, k).copy_from(&gn.row(r).transpose());
-                if with_slack {
-                    row[slack_at] = 1.0;
-                    p[(slack_at, slack_at)] = 2.0 * c.weight.unwrap_or(0.0);
-                    slack_at += 1;
-                }
-                let s = shift.map_or(0.0, |nu| nu[r]);
-                let (lo, hi) = (c.lower[r] - s - gx[r], c.upper[r] - s - gx[r]);
-                rows.push((row, lo - band(lo), hi + band(hi)));
+            if reduced {
+                let hb = &self.hessian * &basis;
+                p.view_mut((0, 0), (k, k)).gemm_tr(1.0, &basis, &hb, 0.0);
+                let grad = &self.hessian * &offset + &self.linear;
+                q.rows_mut(0, k).gemv_tr(1.0, &basis, &grad, 0.0);
+            } else {
+                p.view_mut((0, 0), (k, k)).copy_from(&self.hessian);
+                q.rows_mut(0, k).copy_from(&self.linear);
             }
         }
-        let a = DMatrix::from_fn(rows.len(), width, |i, j| rows[i].0[j]);
-        let l = DVector::from_iterator(rows.len(), rows.iter().map(|r| r.1));
-        let u = DVector::from_iterator(rows.len(), rows.iter().map(|r| r.2));
+        for (i, &(lo, hi)) in self.bounds.iter().enumerate() {
+            a.view_mut((i, 0), (1, k)).copy_from(&basis.row(i));
+            let (lo, hi) = (lo - offset[i], hi - offset[i]);
+            l[i] = lo - band(lo);
+            u[i] = hi + band(hi);
+        }
+        let (mut row, mut slack_at) = (n, k);
+        for (c, held) in self.constraints.iter().zip(held) {
+            let role = role(c, held);
+            if matches!(role, Role::Eliminated | Role::Later) {
+                continue;
+            }
+            let dim = c.value.len();
+            // G N and G x* (G and 0 at the first level).
+            let (gn, gx) = if reduced {
+                (&c.gradient * &basis, &c.gradient * &offset)
+            } else {
+                (c.gradient.clone(), DVector::zeros(dim))
+            };
+            if let Role::Cost(w) = role {
+                // w‖G(x* + Nz) − b‖² = ½zᵀ(2w(GN)ᵀGN)z − 2w(b − Gx*)ᵀGN z + const.
+                p.view_mut((0, 0), (k, k)).gemm_tr(2.0 * w, &gn, &gn, 1.0);
+                q.rows_mut(0, k)
+                    .gemv_tr(-2.0 * w, &gn, &(&c.lower - &gx), 1.0);
+                continue;
+            }
+            for r in 0..dim {
+                a.view_mut((row, 0), (1, k)).copy_from(&gn.row(r));
+                if let Role::SlackRows(w) = role {
+                    a[(row, slack_at)] = 1.0;
+                    p[(slack_at, slack_at)] = 2.0 * w;
+                    slack_at += 1;
+                }
+                let s = held.as_ref().map_or(0.0, |nu| nu[r]);
+                let (lo, hi) = (c.lower[r] - s - gx[r], c.upper[r] - s - gx[r]);
+                l[row] = lo - band(lo);
+                u[row] = hi + band(hi);
+                row += 1;
+            }
+        }
         Ok(LevelQp {
             problem: QpProblem::new(p, q, a, l, u)?,
             offset,
@@ -325,13 +363,37 @@ impl StageQp {
     }
 }
 
+/// Makes `v` of length `n`, reallocating only when the length changes.
+fn ensure_len(v: &mut DVector<f64>, n: usize) {
+    if v.len() != n {
+        *v = DVector::zeros(n);
+    }
+}
+
+/// What a constraint is at the priority level being solved.
+#[derive(Clone, Copy)]
+enum Role {
+    /// Hard: rows of `A`.
+    Rows,
+    /// A soft equality of a higher level: eliminated through the null space.
+    Eliminated,
+    /// A soft inequality of a higher level: rows shifted by its slack.
+    HeldRows,
+    /// A soft equality of this level: a least-squares cost of this weight.
+    Cost(f64),
+    /// A soft inequality of this level: rows with a slack of this weight.
+    SlackRows(f64),
+    /// A lower level's: not yet present.
+    Later,
+}
+
 /// An orthonormal basis (columns) of the null space of the stacked rows of
 /// `fixed`, from the eigenvectors of `GᵀG` with eigenvalues below 1e-12 of
 /// the largest (singular values below 1e-6 of the largest).
-fn null_space(fixed: &[&Linearised], n: usize) -> DMatrix<f64> {
+fn null_space<'a>(fixed: impl Iterator<Item = &'a Linearised>, n: usize) -> DMatrix<f64> {
     let mut gtg = DMatrix::zeros(n, n);
     for c in fixed {
-        gtg += c.gradient.transpose() * &c.gradient;
+        gtg.gemm_tr(1.0, &c.gradient, &c.gradient, 1.0);
     }
     let eig = gtg.symmetric_eigen();
     let top = eig.eigenvalues.amax();
@@ -421,6 +483,23 @@ pub struct Stage {
     bounds: Vec<(f64, f64)>,
     objective_level: Option<usize>,
     solver: Box<dyn QpSolver>,
+    /// The last tick's QP data, refreshed in place.
+    built: StageQp,
+    work: Workspace,
+}
+
+/// Buffers a stage reuses from tick to tick (world-width quantities).
+#[derive(Default)]
+struct Workspace {
+    /// Per constraint, its full `dim × width` gradient.
+    full: Vec<DMatrix<f64>>,
+    /// A task's `∂γ/∂t`.
+    dt: DVector<f64>,
+    /// Known velocities, zero on the stage's own columns.
+    outside: DVector<f64>,
+    /// Objectives' Hessian and linear term over the world.
+    h: DMatrix<f64>,
+    g: DVector<f64>,
 }
 
 impl Stage {
@@ -466,6 +545,8 @@ impl Stage {
             bounds,
             objective_level: None,
             solver,
+            built: StageQp::default(),
+            work: Workspace::default(),
         })
     }
 
@@ -522,13 +603,22 @@ impl Stage {
     /// Updates and evaluates every task and objective at `ctx`, with the
     /// velocities `known` (world width) of columns outside the stage.
     pub fn build(&mut self, ctx: &Context, known: &DVector<f64>) -> Result<StageQp, StageError> {
+        self.refresh(ctx, known)?;
+        Ok(self.built.clone())
+    }
+
+    /// [`build`](Self::build) into the stage's own [`StageQp`], reusing its
+    /// storage and the per-task gradient buffers from the last tick.
+    fn refresh(&mut self, ctx: &Context, known: &DVector<f64>) -> Result<(), StageError> {
         let width = ctx.world.width();
         let n = self.columns.len();
-        let mut outside = known.clone();
+        let work = &mut self.work;
+        ensure_len(&mut work.outside, width);
+        work.outside.copy_from(known);
         for &c in &self.columns {
-            outside[c] = 0.0;
+            work.outside[c] = 0.0;
         }
-        let stage = self.name.clone();
+        let stage = &self.name;
         let err = |task: &str, source: TaskError| StageError::Task {
             stage: stage.clone(),
             task: task.to_string(),
@@ -539,83 +629,110 @@ impl Stage {
             task: task.to_string(),
             what,
         };
-        let mut constraints = Vec::with_capacity(self.constraints.len());
-        for c in &mut self.constraints {
-            let task = &mut c.task;
-            let name = task.name().to_string();
-            let dim = task.dim();
-            task.update(ctx).map_err(|e| err(&name, e))?;
-            let mut value = DVector::zeros(dim);
-            task.value(ctx, &mut value).map_err(|e| err(&name, e))?;
-            let mut full = DMatrix::zeros(dim, width);
-            task.gradient(ctx, &mut full).map_err(|e| err(&name, e))?;
-            let mut dt = DVector::zeros(dim);
-            task.time_derivative(ctx, &mut dt)
-                .map_err(|e| err(&name, e))?;
-            for (what, ok) in [
-                ("value", value.iter().all(|v| v.is_finite())),
-                ("gradient", full.iter().all(|v| v.is_finite())),
-                ("time derivative", dt.iter().all(|v| v.is_finite())),
-            ] {
-                if !ok {
-                    return Err(non_finite(&name, what));
+        let built = &mut self.built;
+        built.constraints.truncate(self.constraints.len());
+        work.full
+            .resize_with(self.constraints.len(), || DMatrix::zeros(0, 0));
+        for (i, c) in self.constraints.iter_mut().enumerate() {
+            let updated = c.task.update(ctx);
+            updated.map_err(|e| err(c.task.name(), e))?;
+            let task = &c.task;
+            let (name, dim) = (task.name(), task.dim());
+            if built.constraints.len() == i {
+                built.constraints.push(Linearised::sized(dim, n));
+            }
+            let lin = &mut built.constraints[i];
+            lin.resize(dim, n);
+            if lin.name != name {
+                lin.name = name.to_string();
+            }
+            let full = &mut work.full[i];
+            if full.shape() != (dim, width) {
+                *full = DMatrix::zeros(dim, width);
+            } else {
+                full.fill(0.0);
+            }
+            lin.value.fill(0.0);
+            ensure_len(&mut work.dt, dim);
+            work.dt.fill(0.0);
+            task.value(ctx, &mut lin.value).map_err(|e| err(name, e))?;
+            task.gradient(ctx, full).map_err(|e| err(name, e))?;
+            task.time_derivative(ctx, &mut work.dt)
+                .map_err(|e| err(name, e))?;
+            for r in 0..dim {
+                // Known velocities of columns outside the stage move right;
+                // a non-finite gradient entry anywhere makes `shift` non-finite
+                // (∞ · 0 is NaN), so the row's checks cover the whole gradient.
+                let shift: f64 = (0..width).map(|k| full[(r, k)] * work.outside[k]).sum();
+                for (what, ok) in [
+                    ("value", lin.value[r].is_finite()),
+                    ("gradient", shift.is_finite()),
+                    ("time derivative", work.dt[r].is_finite()),
+                ] {
+                    if !ok {
+                        return Err(non_finite(name, what));
+                    }
+                }
+                let (lo, hi) = c.rule.bounds(lin.value[r], c.desired[r], work.dt[r]);
+                lin.lower[r] = lo - shift;
+                lin.upper[r] = hi - shift;
+                for (j, &col) in self.columns.iter().enumerate() {
+                    lin.gradient[(r, j)] = full[(r, col)];
                 }
             }
-            let shift = &full * &outside;
-            let mut lower = DVector::zeros(dim);
-            let mut upper = DVector::zeros(dim);
-            for r in 0..dim {
-                let (lo, hi) = c.rule.bounds(value[r], c.desired[r], dt[r]);
-                lower[r] = lo - shift[r];
-                upper[r] = hi - shift[r];
-            }
-            let gradient = full.select_columns(&self.columns);
-            constraints.push(Linearised {
-                name,
-                value,
-                desired: c.desired.clone(),
-                gradient,
-                lower,
-                upper,
-                relation: c.rule.relation(),
-                weight: c.rule.slack_weight(),
-                level: c.level,
-            });
+            lin.desired.copy_from(&c.desired);
+            lin.relation = c.rule.relation();
+            lin.weight = c.rule.slack_weight();
+            lin.level = c.level;
         }
-        let mut h = DMatrix::zeros(width, width);
-        let mut g = DVector::zeros(width);
+        if work.h.shape() != (width, width) {
+            work.h = DMatrix::zeros(width, width);
+        } else {
+            work.h.fill(0.0);
+        }
+        ensure_len(&mut work.g, width);
+        work.g.fill(0.0);
         for o in &self.objectives {
-            o.accumulate(ctx, &mut h, &mut g)
+            o.accumulate(ctx, &mut work.h, &mut work.g)
                 .map_err(|e| err(o.name(), e))?;
         }
-        if !(h.iter().chain(g.iter()).all(|v| v.is_finite())) {
+        if built.hessian.shape() != (n, n) {
+            built.hessian = DMatrix::zeros(n, n);
+        }
+        ensure_len(&mut built.linear, n);
+        for (i, &ci) in self.columns.iter().enumerate() {
+            for (j, &cj) in self.columns.iter().enumerate() {
+                built.hessian[(i, j)] = work.h[(ci, cj)];
+            }
+            let shift: f64 = (0..width).map(|k| work.h[(ci, k)] * work.outside[k]).sum();
+            built.linear[i] = work.g[ci] + shift;
+        }
+        // As for the tasks: a non-finite `H` entry leaves `linear` non-finite.
+        let rows_finite = |k: usize| (0..width).all(|j| work.h[(k, j)].is_finite());
+        if !(built.linear.iter().all(|v| v.is_finite())
+            && self.columns.iter().all(|&c| rows_finite(c)))
+        {
             return Err(non_finite("objectives", "value"));
         }
-        let hessian = h.select_rows(&self.columns).select_columns(&self.columns);
-        let linear = (g + &h * &outside).select_rows(&self.columns);
-        let mut levels: Vec<usize> = constraints
-            .iter()
-            .filter(|c| c.weight.is_some())
-            .map(|c| c.level)
-            .collect();
-        if let Some(l) = self.objective_level {
-            levels.push(l);
+        built.levels.clear();
+        built.levels.extend(
+            built
+                .constraints
+                .iter()
+                .filter(|c| c.weight.is_some())
+                .map(|c| c.level),
+        );
+        built.levels.extend(self.objective_level);
+        built.levels.sort_unstable();
+        built.levels.dedup();
+        if built.levels.is_empty() {
+            built.levels.push(0);
         }
-        levels.sort_unstable();
-        levels.dedup();
-        if levels.is_empty() {
-            levels.push(0);
-        }
-        let objective_level = self.objective_level.unwrap_or(levels[levels.len() - 1]);
-        debug_assert_eq!(hessian.nrows(), n);
-        Ok(StageQp {
-            constraints,
-            hessian,
-            linear,
-            bounds: self.bounds.clone(),
-            levels,
-            objective_level,
-        })
+        built.objective_level = self
+            .objective_level
+            .unwrap_or(built.levels[built.levels.len() - 1]);
+        built.bounds.clone_from(&self.bounds);
+        Ok(())
     }
 
     /// Builds and solves the stage (every priority level in turn).
@@ -625,8 +742,9 @@ impl Stage {
         known: &DVector<f64>,
     ) -> Result<StageResult, StageError> {
         let started = std::time::Instant::now();
-        let built = self.build(ctx, known)?;
+        self.refresh(ctx, known)?;
         let build_time = started.elapsed();
+        let built = &self.built;
         let n = built.n();
         let mut held: Vec<Option<DVector<f64>>> = vec![None; built.constraints.len()];
         let mut solutions = Vec::with_capacity(built.levels.len());
