@@ -97,17 +97,28 @@ impl QpProblem {
                 return Err(dim(what, (m, 1), (v.len(), 1)));
             }
         }
-        let finite = |what, values: &mut dyn Iterator<Item = f64>| {
-            for (index, value) in values.enumerate() {
-                if !value.is_finite() {
-                    return Err(QpError::NonFinite { what, index, value });
-                }
+        // The first non-finite entry, counted row-major.
+        let finite = |what, m: &DMatrix<f64>| match m.iter().position(|v| !v.is_finite()) {
+            None => Ok(()),
+            Some(_) => {
+                let (rows, cols) = m.shape();
+                let index = (0..rows * cols)
+                    .find(|i| !m[(i / cols, i % cols)].is_finite())
+                    .unwrap_or(0);
+                let value = m[(index / cols, index % cols)];
+                Err(QpError::NonFinite { what, index, value })
             }
-            Ok(())
         };
-        finite("P", &mut p.transpose().iter().copied())?;
-        finite("q", &mut q.iter().copied())?;
-        finite("A", &mut a.transpose().iter().copied())?;
+        finite("P", &p)?;
+        if let Some(index) = q.iter().position(|v| !v.is_finite()) {
+            let value = q[index];
+            return Err(QpError::NonFinite {
+                what: "q",
+                index,
+                value,
+            });
+        }
+        finite("A", &a)?;
         for row in 0..m {
             let (lower, upper) = (l[row], u[row]);
             if lower.is_nan() || upper.is_nan() {
@@ -195,14 +206,25 @@ impl QpProblem {
 
     /// The cost `½xᵀPx + qᵀx`.
     pub fn objective(&self, x: &DVector<f64>) -> f64 {
-        0.5 * (x.transpose() * &self.p * x)[(0, 0)] + self.q.dot(x)
+        let n = self.n();
+        let quadratic: f64 = (0..n)
+            .map(|j| x[j] * (0..n).map(|i| self.p[(i, j)] * x[i]).sum::<f64>())
+            .sum();
+        0.5 * quadratic + self.q.dot(x)
+    }
+
+    /// `(Ax)_row`.
+    pub fn row_dot(&self, row: usize, x: &DVector<f64>) -> f64 {
+        (0..self.n()).map(|j| self.a[(row, j)] * x[j]).sum()
     }
 
     /// The largest constraint violation `max(l − Ax, Ax − u, 0)`.
     pub fn violation(&self, x: &DVector<f64>) -> f64 {
-        let ax = &self.a * x;
         (0..self.m())
-            .map(|i| (self.l[i] - ax[i]).max(ax[i] - self.u[i]).max(0.0))
+            .map(|i| {
+                let ax = self.row_dot(i, x);
+                (self.l[i] - ax).max(ax - self.u[i]).max(0.0)
+            })
             .fold(0.0, f64::max)
     }
 }
