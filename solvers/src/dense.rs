@@ -83,9 +83,15 @@ impl QpSolver for Dense {
         };
         let (chol, damping) =
             factor(qp.p()).ok_or_else(|| failed("P could not be factored".into()))?;
-        let p_used = qp.p() + DMatrix::identity(qp.n(), qp.n()) * damping;
+        let row_norms: Vec<f64> = (0..qp.m()).map(|r| qp.a().row(r).norm()).collect();
+        let system = System {
+            qp,
+            damping,
+            chol: &chol,
+            row_norms: &row_norms,
+        };
         let (x, iterations, status) = if damping == 0.0 {
-            let (x, it) = self.active_set(qp, (&p_used, &chol), qp.q())?;
+            let (x, it) = self.active_set(&system, qp.q())?;
             (x, it, QpStatus::Solved)
         } else {
             // A semidefinite P: proximal-point iterations on the damped
@@ -93,11 +99,14 @@ impl QpSolver for Dense {
             // optimum of the real one; iterates running off to infinity mean
             // the cost falls without bound along P's null space.
             let mut x = DVector::zeros(qp.n());
+            let mut linear = qp.q().clone();
             let mut f_x = 0.0;
             let mut iterations = 0;
             let mut converged = false;
             for _ in 0..PROXIMAL_STEPS {
-                let (next, it) = self.active_set(qp, (&p_used, &chol), &(qp.q() - &x * damping))?;
+                linear.copy_from(qp.q());
+                linear.axpy(-damping, &x, 1.0);
+                let (next, it) = self.active_set(&system, &linear)?;
                 iterations += it;
                 let step = (&next - &x).amax();
                 let f_next = qp.objective(&next);
@@ -111,9 +120,7 @@ impl QpSolver for Dense {
                     });
                 }
                 // Converged when x stops moving or the cost stops falling.
-                if step <= 1e-12 * (1.0 + x.amax())
-                    || gain.abs() <= 1e-15 * (1.0 + qp.objective(&x).abs())
-                {
+                if step <= 1e-12 * (1.0 + x.amax()) || gain.abs() <= 1e-15 * (1.0 + f_x.abs()) {
                     converged = true;
                     break;
                 }
@@ -146,13 +153,13 @@ impl QpSolver for Dense {
 }
 
 impl Dense {
-    /// The Goldfarb–Idnani iterations for `½xᵀPx + linearᵀx` with `P = LLᵀ` in `chol`.
+    /// The Goldfarb–Idnani iterations for `½xᵀ(P + δI)x + linearᵀx`.
     fn active_set(
         &mut self,
-        qp: &QpProblem,
-        (p_mat, chol): (&DMatrix<f64>, &Cholesky<f64, Dyn>),
+        system: &System,
         linear: &DVector<f64>,
     ) -> Result<(DVector<f64>, u32), SolveError> {
+        let (qp, chol) = (system.qp, system.chol);
         let (n, m) = (qp.n(), qp.m());
         let (a, l, u) = (qp.a(), qp.l(), qp.u());
         let failed = |reason: String| SolveError::Failed {
@@ -200,16 +207,12 @@ impl Dense {
                 // Warm start: the last solve's active constraints first (the
                 // choice of violated constraint to add never changes the
                 // optimum GI reaches, only how fast it gets there).
-                let ax = if warm_start.is_empty() {
-                    DVector::zeros(0)
-                } else {
-                    a * &x
-                };
                 let violated = |c: &Active| {
+                    let ax = qp.row_dot(c.row, &x);
                     let (v, b) = if c.sign > 0.0 {
-                        (l[c.row] - ax[c.row], l[c.row])
+                        (l[c.row] - ax, l[c.row])
                     } else {
-                        (ax[c.row] - u[c.row], u[c.row])
+                        (ax - u[c.row], u[c.row])
                     };
                     v > tol * (1.0 + b.abs())
                 };
@@ -219,7 +222,7 @@ impl Dense {
                         violated(c) && !active.contains(c) && !met.contains(&(c.row, c.sign))
                     })
                     .map(|i| warm_start.remove(i))
-                    .or_else(|| most_violated(qp, &x, &active, &met, tol))
+                    .or_else(|| most_violated(system, &x, &active, &met, tol))
             };
             let Some(p) = next else {
                 break;
@@ -229,7 +232,7 @@ impl Dense {
             let mut added = 0.0;
             // Partial steps drop constraints until the new one can be added.
             loop {
-                let (z, r) = directions(p_mat, chol, a, &active, &normal)
+                let (z, r) = directions(system, &active, &normal)
                     .ok_or_else(|| failed("the active set became singular".into()))?;
                 let slack = normal.dot(&x) - bound;
                 // Dual step: the largest t keeping inequality multipliers ≥ 0.
@@ -302,22 +305,33 @@ fn factor(p: &DMatrix<f64>) -> Option<(Cholesky<f64, Dyn>, f64)> {
     damped.cholesky().map(|c| (c, delta))
 }
 
+/// The QP being solved with what every step reuses: the damping `δ` added
+/// to `P`, the Cholesky factor of `P + δI`, and the norms of `A`'s rows.
+struct System<'a> {
+    qp: &'a QpProblem,
+    damping: f64,
+    chol: &'a Cholesky<f64, Dyn>,
+    row_norms: &'a [f64],
+}
+
 /// The primal direction `z = H n` and the dual one `r = N* n` for the
 /// active set, from the KKT system `[P N; Nᵀ 0][z; r] = [n; 0]` (LU with
 /// pivoting: stable even when `P` is damped and badly conditioned).
 fn directions(
-    p: &DMatrix<f64>,
-    chol: &Cholesky<f64, Dyn>,
-    a: &DMatrix<f64>,
+    system: &System,
     active: &[Active],
     normal: &DVector<f64>,
 ) -> Option<(DVector<f64>, DVector<f64>)> {
     if active.is_empty() {
-        return Some((chol.solve(normal), DVector::zeros(0)));
+        return Some((system.chol.solve(normal), DVector::zeros(0)));
     }
+    let a = system.qp.a();
     let (n, k) = (a.ncols(), active.len());
     let mut kkt = DMatrix::zeros(n + k, n + k);
-    kkt.view_mut((0, 0), (n, n)).copy_from(p);
+    kkt.view_mut((0, 0), (n, n)).copy_from(system.qp.p());
+    for i in 0..n {
+        kkt[(i, i)] += system.damping;
+    }
     for (j, c) in active.iter().enumerate() {
         for i in 0..n {
             let v = a[(c.row, i)] * c.sign;
@@ -327,46 +341,54 @@ fn directions(
     }
     let mut rhs = DVector::zeros(n + k);
     rhs.rows_mut(0, n).copy_from(normal);
-    let sol = kkt.lu().solve(&rhs)?;
-    Some((sol.rows(0, n).into_owned(), sol.rows(n, k).into_owned()))
+    if !kkt.lu().solve_mut(&mut rhs) {
+        return None;
+    }
+    Some((rhs.rows(0, n).into_owned(), rhs.rows(n, k).into_owned()))
 }
 
-/// Whether `normal` lies in the span of the active normals (to 1e-10).
+/// Whether `normal` lies in the span of the active normals (to 1e-10):
+/// the residual of its projection through a QR factorisation of them.
 fn dependent(a: &DMatrix<f64>, active: &[Active], normal: &DVector<f64>) -> bool {
     if active.is_empty() {
         return false;
     }
-    let big_n = DMatrix::from_fn(a.ncols(), active.len(), |i, j| a[(active[j].row, i)]);
-    let Some(qr_solution) = big_n.clone().svd(true, true).solve(normal, 1e-12).ok() else {
-        return false;
-    };
-    (normal - &big_n * qr_solution).norm() <= 1e-10 * normal.norm()
+    let (n, k) = (a.ncols(), active.len());
+    if k >= n {
+        // n independent active normals already span the whole space.
+        return true;
+    }
+    let big_n = DMatrix::from_fn(n, k, |i, j| a[(active[j].row, i)]);
+    let q = big_n.qr().q();
+    let projected = &q * (q.transpose() * normal);
+    (normal - projected).norm() <= 1e-10 * normal.norm()
 }
 
 /// The most violated inequality side not already active, signed so it reads `nᵀx ≥ b`.
 fn most_violated(
-    qp: &QpProblem,
+    system: &System,
     x: &DVector<f64>,
     active: &[Active],
     met: &[(usize, f64)],
     tol: f64,
 ) -> Option<Active> {
-    let ax = qp.a() * x;
+    let qp = system.qp;
     let (l, u) = (qp.l(), qp.u());
+    let x_norm = x.norm();
     let mut worst: Option<(f64, Active)> = None;
     for r in 0..qp.m() {
         if l[r] == u[r] {
             continue;
         }
-        for (sign, bound, violation) in [(1.0, l[r], l[r] - ax[r]), (-1.0, u[r], ax[r] - u[r])] {
+        let ax = qp.row_dot(r, x);
+        for (sign, bound, violation) in [(1.0, l[r], l[r] - ax), (-1.0, u[r], ax - u[r])] {
+            if !(bound.is_finite() && worst.map_or(true, |(w, _)| violation > w)) {
+                continue;
+            }
             let is_active =
                 active.iter().any(|c| c.row == r && c.sign == sign) || met.contains(&(r, sign));
-            let scale = 1.0 + bound.abs() + qp.a().row(r).norm() * x.norm();
-            if bound.is_finite()
-                && !is_active
-                && violation > tol * scale
-                && worst.map_or(true, |(w, _)| violation > w)
-            {
+            let scale = 1.0 + bound.abs() + system.row_norms[r] * x_norm;
+            if !is_active && violation > tol * scale {
                 worst = Some((
                     violation,
                     Active {
