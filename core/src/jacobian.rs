@@ -4,7 +4,7 @@
 use crate::error::KinematicsError;
 use crate::spatial::{ad, bracket, skew, Pose, Twist};
 use crate::tree::KinematicTree;
-use nalgebra::{DMatrix, DVector, Matrix3, Matrix6xX};
+use nalgebra::{DMatrix, DMatrixView, DVector, Matrix3, Matrix6xX};
 
 /// Which velocity a Jacobian maps joint velocities to. All are expressed in
 /// the reference frame's axes; they differ in the point whose velocity is taken.
@@ -265,7 +265,26 @@ impl Manipulability {
     /// At a singular configuration (`μ` not positive definite) the value is 0
     /// and the gradient is zero: the measure has no useful direction there.
     pub fn new(jac: &DMatrix<f64>, derivatives: &[DMatrix<f64>]) -> Self {
-        let n = derivatives.len();
+        Self::evaluate(jac.as_view(), derivatives.len(), |k, r, c| {
+            derivatives[k][(r, c)]
+        })
+    }
+
+    /// (9) over selected rows of a 6-row Jacobian and its derivatives
+    /// (e.g. rows `0..3` for the translational manipulability).
+    pub fn of_rows(
+        jac: &Matrix6xX<f64>,
+        derivatives: &[Matrix6xX<f64>],
+        rows: std::ops::Range<usize>,
+    ) -> Self {
+        let j = jac.rows(rows.start, rows.len());
+        Self::evaluate(j.as_view(), derivatives.len(), |k, r, c| {
+            derivatives[k][(rows.start + r, c)]
+        })
+    }
+
+    /// (9) of `jac`, with entry `(r, c)` of `∂J/∂q_k` given by `dk(k, r, c)`.
+    fn evaluate(jac: DMatrixView<f64>, n: usize, dk: impl Fn(usize, usize, usize) -> f64) -> Self {
         let mu = jac * jac.transpose();
         let zero = || Self {
             value: 0.0,
@@ -280,27 +299,16 @@ impl Manipulability {
         }
         let value = det.sqrt();
         // W = μ⁻¹ J, so tr(μ⁻¹ dJ Jᵀ) = Σ (W ∘ dJ).
-        let w = chol.solve(jac);
-        let gradient = DVector::from_iterator(
-            n,
-            derivatives
-                .iter()
-                .map(|dk| value * w.component_mul(dk).sum()),
-        );
+        let w = chol.solve(&jac);
+        let gradient = DVector::from_fn(n, |k, _| {
+            let mut sum = 0.0;
+            for c in 0..w.ncols() {
+                for r in 0..w.nrows() {
+                    sum += w[(r, c)] * dk(k, r, c);
+                }
+            }
+            value * sum
+        });
         Self { value, gradient }
-    }
-
-    /// (9) over selected rows of a 6-row Jacobian and its derivatives
-    /// (e.g. rows `0..3` for the translational manipulability).
-    pub fn of_rows(
-        jac: &Matrix6xX<f64>,
-        derivatives: &[Matrix6xX<f64>],
-        rows: std::ops::Range<usize>,
-    ) -> Self {
-        let pick = |m: &Matrix6xX<f64>| {
-            DMatrix::from_fn(rows.len(), m.ncols(), |r, c| m[(rows.start + r, c)])
-        };
-        let d: Vec<DMatrix<f64>> = derivatives.iter().map(pick).collect();
-        Self::new(&pick(jac), &d)
     }
 }

@@ -57,16 +57,25 @@ pub struct World {
     pub state: KinematicState,
     chains: Vec<AttachedChain>,
     all: JointGroup,
+    /// Per chain, `g_tv(χ)` and its origin-aligned `J_tv` in the attach
+    /// frame, recomputed whenever `χ` changes (every task reads them).
+    tips: Vec<(Pose, Matrix6xX<f64>)>,
 }
 
 impl World {
     /// A world of `state` and virtual chains `chains`.
     pub fn new(state: KinematicState, chains: Vec<AttachedChain>) -> Result<Self, KinematicsError> {
-        for c in &chains {
-            c.chain.forward(c.chi.as_slice())?;
-        }
+        let tips = chains
+            .iter()
+            .map(|c| tip(&c.chain, c.chi.as_slice()))
+            .collect::<Result<_, _>>()?;
         let all = JointGroup::all(state.tree());
-        Ok(Self { state, chains, all })
+        Ok(Self {
+            state,
+            chains,
+            all,
+            tips,
+        })
     }
 
     /// The virtual chains.
@@ -167,9 +176,10 @@ impl World {
         let dof = self.state.tree().dof();
         self.state.update(&x[..dof])?;
         let mut at = dof;
-        for c in &mut self.chains {
+        for (c, t) in self.chains.iter_mut().zip(&mut self.tips) {
             let n = c.chi.len();
             c.chi.copy_from_slice(&x[at..at + n]);
+            *t = tip(&c.chain, c.chi.as_slice())?;
             at += n;
         }
         Ok(())
@@ -177,7 +187,7 @@ impl World {
 
     /// Sets the state of chain `k` (e.g. re-synchronised by its inverse kinematics).
     pub fn set_chi(&mut self, k: usize, chi: &[f64]) -> Result<(), KinematicsError> {
-        self.chains[k].chain.forward(chi)?;
+        self.tips[k] = tip(&self.chains[k].chain, chi)?;
         self.chains[k].chi.copy_from_slice(chi);
         Ok(())
     }
@@ -204,8 +214,7 @@ impl World {
             Frame::Link { link, offset } => Ok(self.state.relative_pose(reference, link) * offset),
             Frame::VirtualTip { chain } => {
                 let c = self.chain(chain)?;
-                Ok(self.state.relative_pose(reference, c.attach)
-                    * c.chain.forward(c.chi.as_slice())?)
+                Ok(self.state.relative_pose(reference, c.attach) * self.tips[chain].0)
             }
         }
     }
@@ -225,9 +234,7 @@ impl World {
             Frame::VirtualTip { chain } => {
                 let c = self.chain(chain)?;
                 let ref_from_attach = self.state.relative_pose(reference, c.attach);
-                let j_tv = c
-                    .chain
-                    .jacobian(c.chi.as_slice(), JacobianKind::OriginAligned)?;
+                let j_tv = &self.tips[chain].1;
                 let r = ref_from_attach.rotation.matrix();
                 let off = self.chain_offset(chain);
                 for k in 0..c.chain.dof() {
@@ -255,6 +262,12 @@ impl World {
         Ok(out)
     }
 
+    /// Chain `k`'s `g_tv(χ)` and origin-aligned `J_tv`, in its attach frame.
+    pub fn tip(&self, k: usize) -> Result<(&Pose, &Matrix6xX<f64>), KinematicsError> {
+        self.chain(k)?;
+        Ok((&self.tips[k].0, &self.tips[k].1))
+    }
+
     fn chain(&self, k: usize) -> Result<&AttachedChain, KinematicsError> {
         self.chains
             .get(k)
@@ -264,4 +277,10 @@ impl World {
                 found: k,
             })
     }
+}
+
+/// A chain's end pose and origin-aligned Jacobian at `chi` (checked).
+fn tip(chain: &VirtualChain, chi: &[f64]) -> Result<(Pose, Matrix6xX<f64>), KinematicsError> {
+    let j = chain.jacobian(chi, JacobianKind::OriginAligned)?;
+    Ok((chain.forward(chi)?, j))
 }
