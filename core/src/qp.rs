@@ -206,25 +206,19 @@ impl QpProblem {
 
     /// The cost `½xᵀPx + qᵀx`.
     pub fn objective(&self, x: &DVector<f64>) -> f64 {
-        let n = self.n();
-        let quadratic: f64 = (0..n)
-            .map(|j| x[j] * (0..n).map(|i| self.p[(i, j)] * x[i]).sum::<f64>())
-            .sum();
-        0.5 * quadratic + self.q.dot(x)
+        0.5 * x.dot(&(&self.p * x)) + self.q.dot(x)
     }
 
     /// `(Ax)_row`.
     pub fn row_dot(&self, row: usize, x: &DVector<f64>) -> f64 {
-        (0..self.n()).map(|j| self.a[(row, j)] * x[j]).sum()
+        self.a.row(row).transpose().dot(x)
     }
 
     /// The largest constraint violation `max(l − Ax, Ax − u, 0)`.
     pub fn violation(&self, x: &DVector<f64>) -> f64 {
+        let ax = &self.a * x;
         (0..self.m())
-            .map(|i| {
-                let ax = self.row_dot(i, x);
-                (self.l[i] - ax).max(ax - self.u[i]).max(0.0)
-            })
+            .map(|i| (self.l[i] - ax[i]).max(ax[i] - self.u[i]).max(0.0))
             .fold(0.0, f64::max)
     }
 }

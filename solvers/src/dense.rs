@@ -120,7 +120,7 @@ impl QpSolver for Dense {
                     });
                 }
                 // Converged when x stops moving or the cost stops falling.
-                if step <= 1e-12 * (1.0 + x.amax()) || gain.abs() <= 1e-15 * (1.0 + f_x.abs()) {
+                if step <= 1e-10 * (1.0 + x.amax()) || gain.abs() <= 1e-13 * (1.0 + f_x.abs()) {
                     converged = true;
                     break;
                 }
@@ -375,12 +375,13 @@ fn most_violated(
     let qp = system.qp;
     let (l, u) = (qp.l(), qp.u());
     let x_norm = x.norm();
+    let all_ax = qp.a() * x;
     let mut worst: Option<(f64, Active)> = None;
     for r in 0..qp.m() {
         if l[r] == u[r] {
             continue;
         }
-        let ax = qp.row_dot(r, x);
+        let ax = all_ax[r];
         for (sign, bound, violation) in [(1.0, l[r], l[r] - ax), (-1.0, u[r], ax - u[r])] {
             if !(bound.is_finite() && worst.map_or(true, |(w, _)| violation > w)) {
                 continue;
