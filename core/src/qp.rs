@@ -97,17 +97,16 @@ impl QpProblem {
                 return Err(dim(what, (m, 1), (v.len(), 1)));
             }
         }
-        // The first non-finite entry, counted row-major.
-        let finite = |what, m: &DMatrix<f64>| match m.iter().position(|v| !v.is_finite()) {
-            None => Ok(()),
-            Some(_) => {
-                let (rows, cols) = m.shape();
-                let index = (0..rows * cols)
-                    .find(|i| !m[(i / cols, i % cols)].is_finite())
-                    .unwrap_or(0);
+        // The first non-finite entry of a matrix or vector, counted row-major.
+        let finite = |what, m: &DMatrix<f64>| -> Result<(), QpError> {
+            let cols = m.ncols();
+            for index in 0..m.len() {
                 let value = m[(index / cols, index % cols)];
-                Err(QpError::NonFinite { what, index, value })
+                if !value.is_finite() {
+                    return Err(QpError::NonFinite { what, index, value });
+                }
             }
+            Ok(())
         };
         finite("P", &p)?;
         if let Some(index) = q.iter().position(|v| !v.is_finite()) {

@@ -262,12 +262,6 @@ impl World {
         Ok(out)
     }
 
-    /// Chain `k`'s `g_tv(χ)` and origin-aligned `J_tv`, in its attach frame.
-    pub fn tip(&self, k: usize) -> Result<(&Pose, &Matrix6xX<f64>), KinematicsError> {
-        self.chain(k)?;
-        Ok((&self.tips[k].0, &self.tips[k].1))
-    }
-
     fn chain(&self, k: usize) -> Result<&AttachedChain, KinematicsError> {
         self.chains
             .get(k)
