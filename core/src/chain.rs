@@ -22,13 +22,19 @@ impl SerialChain {
     /// The chain from frame `base` to frame `tip`.
     pub fn new(tree: &KinematicTree, base: &str, tip: &str) -> Result<Self, KinematicsError> {
         let (b, t) = (tree.link(base)?, tree.link(tip)?);
-        let links = tree.links();
-        let (sb, st) = (&links[b.0].support, &links[t.0].support);
-        let common = sb.iter().zip(st.iter()).take_while(|(x, y)| x == y).count();
+        let common = tree.last_common_moving(b, t);
+        let side = |from: LinkId| -> Vec<usize> {
+            tree.support(from)
+                .take_while(|&j| Some(j) != common)
+                .collect()
+        };
+        let mut far = side(t);
+        far.reverse();
+        let mut seen = std::collections::HashSet::new();
         let mut variables = Vec::new();
-        for &ji in sb[common..].iter().rev().chain(st[common..].iter()) {
+        for ji in side(b).into_iter().chain(far) {
             if let Motion::Variable { index, .. } = tree.joints()[ji].motion {
-                if !variables.contains(&index) {
+                if seen.insert(index) {
                     variables.push(index);
                 }
             }

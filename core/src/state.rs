@@ -109,29 +109,33 @@ impl KinematicState {
         self.world_from_link[reference.0].inverse() * self.world_from_link[frame.0]
     }
 
-    /// The moving joints between `reference` and `frame`, ordered from the
-    /// reference outward, with the sign of their motion (−1 on the reference's
-    /// side of the common ancestor). Allocation-free iteration.
+    /// The moving joints between `reference` and `frame`, with the sign of
+    /// their motion: first those from the reference up to the common
+    /// ancestor (−1, reference outward), then those from the frame up to it
+    /// (+1, frame first: the path's far end reversed). Allocation-free.
     pub(crate) fn path(
         &self,
         reference: LinkId,
         frame: LinkId,
-    ) -> impl Iterator<Item = PathJoint> + '_ {
-        let links = self.tree.links();
-        let sf = &links[frame.0].support;
-        let sr = &links[reference.0].support;
-        let common = sf.iter().zip(sr.iter()).take_while(|(a, b)| a == b).count();
-        let up = sr[common..].iter().rev().map(|&j| (j, -1.0));
-        let down = sf[common..].iter().map(|&j| (j, 1.0));
-        up.chain(down)
-            .filter_map(move |(ji, sign)| match self.tree.joints()[ji].motion {
-                Motion::Variable { index, scale, .. } => Some(PathJoint {
-                    joint: ji,
-                    variable: index,
-                    scale: sign * scale,
-                }),
-                Motion::Fixed => None,
-            })
+    ) -> (
+        impl Iterator<Item = PathJoint> + '_,
+        impl Iterator<Item = PathJoint> + '_,
+    ) {
+        let common = self.tree.last_common_moving(reference, frame);
+        let side = move |from: LinkId, sign: f64| {
+            self.tree
+                .support(from)
+                .take_while(move |&j| Some(j) != common)
+                .filter_map(move |ji| match self.tree.joints()[ji].motion {
+                    Motion::Variable { index, scale, .. } => Some(PathJoint {
+                        joint: ji,
+                        variable: index,
+                        scale: sign * scale,
+                    }),
+                    Motion::Fixed => None,
+                })
+        };
+        (side(reference, -1.0), side(frame, 1.0))
     }
 
     /// The velocity, in world axes, of the body point at `point` under unit
@@ -178,7 +182,8 @@ impl KinematicState {
     ) {
         out.fill(0.0);
         let p_f = self.world_from_link[frame.0].translation;
-        for pj in self.path(reference, frame) {
+        let (up, down) = self.path(reference, frame);
+        for pj in up.chain(down) {
             if let Some(col) = group.column(pj.variable) {
                 let twist = self.joint_motion_at(pj.joint, &p_f) * pj.scale;
                 let mut c = out.column_mut(col);
@@ -234,8 +239,7 @@ impl KinematicState {
         let world_from_ref = self.world_from_link[reference.0];
         let ref_inv = world_from_ref.inverse();
         // Spatial columns in reference coordinates, ordered along the path.
-        work.columns.clear();
-        work.columns.extend(self.path(reference, frame).map(|pj| {
+        let spatial = |pj: PathJoint| {
             let world = self.joint_motion_at(pj.joint, &world_from_ref.translation) * pj.scale;
             // A twist taken at the reference origin, rotated into its axes, is
             // the spatial twist in the reference frame.
@@ -243,7 +247,13 @@ impl KinematicState {
             let v = r * world.fixed_rows::<3>(0);
             let w = r * world.fixed_rows::<3>(3);
             (stack(&v, &w), group.column(pj.variable))
-        }));
+        };
+        let (up, down) = self.path(reference, frame);
+        work.columns.clear();
+        work.columns.extend(up.map(spatial));
+        let far = work.columns.len();
+        work.columns.extend(down.map(spatial));
+        work.columns[far..].reverse();
         let ref_from_frame = self.relative_pose(reference, frame);
         crate::jacobian::derivatives_from_spatial_columns(work, group.len(), kind, &ref_from_frame);
     }

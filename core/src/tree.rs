@@ -221,8 +221,29 @@ pub struct Link {
     pub name: String,
     /// The joint whose child this link is (`None` for the root).
     pub parent_joint: Option<usize>,
-    /// The moving joints from the root to this link, root first (indices into joints).
-    pub support: Vec<usize>,
+    /// The last moving joint on the path from the root to this link (`None`
+    /// if nothing moves it); with [`KinematicTree::support`] the whole path.
+    pub last_moving: Option<usize>,
+    /// How many moving joints lie between the root and this link.
+    pub depth: usize,
+}
+
+/// The moving joints from a link up to the root, nearest first
+/// ([`KinematicTree::support`]).
+#[derive(Debug, Clone)]
+pub struct Support<'a> {
+    previous: &'a [Option<usize>],
+    at: Option<usize>,
+}
+
+impl Iterator for Support<'_> {
+    type Item = usize;
+
+    fn next(&mut self) -> Option<usize> {
+        let j = self.at?;
+        self.at = self.previous[j];
+        Some(j)
+    }
 }
 
 /// A tree of links and joints; see the module docs.
@@ -233,6 +254,10 @@ pub struct KinematicTree {
     joints: Vec<Joint>,
     /// For each variable, the index of its joint.
     variables: Vec<usize>,
+    /// For each joint, the last moving joint before it on the path from the
+    /// root: the moving joints as a parent-pointer tree, so that storing
+    /// every link's path costs one index, not the path's length.
+    previous_moving: Vec<Option<usize>>,
 }
 
 impl KinematicTree {
@@ -334,8 +359,13 @@ impl KinematicTree {
             stack.extend(children[child].iter().rev().copied());
         }
         if order.len() != resolved.len() {
+            let mut reached = vec![false; links.len()];
+            reached[root] = true;
+            for &ji in &order {
+                reached[resolved[ji].2] = true;
+            }
             let unreached = (0..links.len())
-                .find(|&l| l != root && !order.iter().any(|&ji| resolved[ji].2 == l))
+                .find(|&l| !reached[l])
                 .map(|l| links[l].clone())
                 .unwrap_or_default();
             return Err(KinematicsError::NotATree(format!(
@@ -379,19 +409,22 @@ impl KinematicTree {
             .map(|(i, &old)| Link {
                 name: link_names[old].clone(),
                 parent_joint: if i == 0 { None } else { Some(i - 1) },
-                support: Vec::new(),
+                last_moving: None,
+                depth: 0,
             })
             .collect();
         let mut tree = Self {
             links,
             joints,
             variables: Vec::new(),
+            previous_moving: Vec::new(),
         };
         tree.resolve_motions()?;
         Ok(tree)
     }
 
-    /// Numbers the variables (depth-first), resolves mimics, and fills supports.
+    /// Numbers the variables (depth-first), resolves mimics, and links every
+    /// link to the last moving joint above it.
     fn resolve_motions(&mut self) -> Result<(), KinematicsError> {
         self.variables.clear();
         for ji in 0..self.joints.len() {
@@ -408,44 +441,57 @@ impl KinematicTree {
                 Motion::Fixed
             };
         }
-        for ji in 0..self.joints.len() {
-            let Some(m) = self.joints[ji].spec.mimic.clone() else {
-                continue;
-            };
-            if !self.joints[ji].spec.kind.is_movable() {
+        let joint_index: std::collections::HashMap<&str, usize> = self
+            .joints
+            .iter()
+            .enumerate()
+            .map(|(i, j)| (j.spec.name.as_str(), i))
+            .collect();
+        let mut mimics = Vec::new();
+        for (ji, j) in self.joints.iter().enumerate() {
+            let Some(m) = &j.spec.mimic else { continue };
+            if !j.spec.kind.is_movable() {
                 continue;
             }
-            let target = self.joints.iter().position(|j| j.spec.name == m.joint);
-            let motion = target.map(|t| self.joints[t].motion);
-            match motion {
-                Some(Motion::Variable { index, .. }) => {
-                    self.joints[ji].motion = Motion::Variable {
+            match joint_index
+                .get(m.joint.as_str())
+                .map(|&t| self.joints[t].motion)
+            {
+                Some(Motion::Variable { index, .. }) => mimics.push((
+                    ji,
+                    Motion::Variable {
                         index,
                         scale: m.multiplier,
                         offset: m.offset,
-                    }
-                }
+                    },
+                )),
                 _ => {
                     return Err(KinematicsError::InvalidMimic {
-                        joint: self.joints[ji].spec.name.clone(),
-                        target: m.joint,
+                        joint: j.spec.name.clone(),
+                        target: m.joint.clone(),
                     })
                 }
             }
         }
-        for li in 0..self.links.len() {
-            let support = match self.links[li].parent_joint {
-                None => Vec::new(),
-                Some(ji) => {
-                    let parent = self.joints[ji].parent.0;
-                    let mut s = self.links[parent].support.clone();
-                    if matches!(self.joints[ji].motion, Motion::Variable { .. }) {
-                        s.push(ji);
-                    }
-                    s
-                }
-            };
-            self.links[li].support = support;
+        for (ji, motion) in mimics {
+            self.joints[ji].motion = motion;
+        }
+        // Joints are in topological order and link `i + 1` is joint `i`'s
+        // child, so a parent link is always filled before its children.
+        self.previous_moving = vec![None; self.joints.len()];
+        for li in 1..self.links.len() {
+            let ji = li - 1;
+            let parent = &self.links[self.joints[ji].parent.0];
+            let (last, depth) = (parent.last_moving, parent.depth);
+            self.previous_moving[ji] = last;
+            let link = &mut self.links[li];
+            if matches!(self.joints[ji].motion, Motion::Variable { .. }) {
+                link.last_moving = Some(ji);
+                link.depth = depth + 1;
+            } else {
+                link.last_moving = last;
+                link.depth = depth;
+            }
         }
         Ok(())
     }
@@ -478,15 +524,47 @@ impl KinematicTree {
     /// The variables that move `link`: those of the joints from the root to
     /// it, root first (a mimic joint counts as its leader).
     pub fn moving(&self, link: LinkId) -> Vec<usize> {
-        let mut out = Vec::new();
-        for &j in &self.links[link.0].support {
-            if let Motion::Variable { index, .. } = self.joints[j].motion {
-                if !out.contains(&index) {
-                    out.push(index);
-                }
-            }
-        }
+        let mut seen = std::collections::HashSet::new();
+        let mut out: Vec<usize> = self
+            .support(link)
+            .filter_map(|j| match self.joints[j].motion {
+                Motion::Variable { index, .. } => Some(index),
+                Motion::Fixed => None,
+            })
+            .collect();
+        out.reverse();
+        out.retain(|&index| seen.insert(index));
         out
+    }
+
+    /// The moving joints from `link` up to the root, nearest first (its
+    /// support path, reversed). No allocation.
+    pub fn support(&self, link: LinkId) -> Support<'_> {
+        Support {
+            previous: &self.previous_moving,
+            at: self.links[link.0].last_moving,
+        }
+    }
+
+    /// The last moving joint that the paths from the root to `a` and to `b`
+    /// share (`None` if they share none). No allocation.
+    pub fn last_common_moving(&self, a: LinkId, b: LinkId) -> Option<usize> {
+        let (a, b) = (&self.links[a.0], &self.links[b.0]);
+        let (mut ja, mut jb) = (a.last_moving, b.last_moving);
+        let (mut da, mut db) = (a.depth, b.depth);
+        while da > db {
+            ja = ja.and_then(|j| self.previous_moving[j]);
+            da -= 1;
+        }
+        while db > da {
+            jb = jb.and_then(|j| self.previous_moving[j]);
+            db -= 1;
+        }
+        while ja != jb {
+            ja = ja.and_then(|j| self.previous_moving[j]);
+            jb = jb.and_then(|j| self.previous_moving[j]);
+        }
+        ja
     }
 
     /// Variable names, in `q` (and Jacobian column) order.

@@ -6,6 +6,7 @@
 //! - [`mod@ur5e`]: the Universal Robots UR5e (a fixed-base 6-DOF arm; 6 variables).
 //!
 //! Both come with conservative collision capsules ([`mod@collision`]).
+//! [`synthetic`] writes serial chains of any length, for scaling benchmarks.
 //!
 //! Each shipped robot has its own default options ([`default_options`]): the
 //! PR2 comes with its mobile base, the UR5e without one.
@@ -13,6 +14,7 @@
 
 pub mod collision;
 pub mod pr2;
+pub mod synthetic;
 pub mod ur5e;
 pub mod urdf;
 

@@ -315,3 +315,25 @@ fn bad_urdfs_get_errors_that_name_the_element() {
     ));
     assert!(io.contains("/nonexistent/robot.urdf"), "{io}");
 }
+
+/// Loading keeps one index per link for its path to the root, so a
+/// 100,000-joint chain loads in memory linear in its size (a path per link
+/// would be 5·10⁹ entries and abort), and Jacobians at its far end are right.
+#[test]
+fn a_hundred_thousand_joint_chain_loads_and_its_far_end_jacobians_match_finite_differences() {
+    use qpstack_robots::synthetic::{serial_chain_urdf, SERIAL_CHAIN_TIP};
+    let n = 100_000;
+    let tree = parse_urdf(&serial_chain_urdf(n), "chain", &UrdfOptions::default()).unwrap();
+    assert_eq!(tree.dof(), n);
+    let tree = Arc::new(tree);
+    let tip = tree.link(SERIAL_CHAIN_TIP).unwrap();
+    let near = tree.link("l99994").unwrap();
+    let chain = SerialChain::new(&tree, "l99994", SERIAL_CHAIN_TIP).unwrap();
+    assert_eq!(chain.group().len(), 6);
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let q: Vec<f64> = (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+    for (frame, reference) in [(tip, near), (near, tip)] {
+        let result = check_frame_jacobians(&tree, &q, frame, reference, chain.group(), FD);
+        assert!(result.is_ok(), "{result:?}");
+    }
+}

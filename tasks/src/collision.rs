@@ -265,7 +265,7 @@ impl Pairs {
 /// without bodies — the PR2's roll and flex frames — are skipped).
 fn adjacent(tree: &KinematicTree, carrying: &[LinkId], a: LinkId, b: LinkId) -> bool {
     let links = tree.links();
-    if a == b || links[a.0].support == links[b.0].support {
+    if a == b || links[a.0].last_moving == links[b.0].last_moving {
         return true;
     }
     let body_parent = |l: LinkId| {
