@@ -37,6 +37,10 @@ pub struct Built {
 
 /// Builds the spec's world and stages, custom tasks from `registry`.
 pub fn build(loaded: &LoadedSpec, registry: &Registry) -> Result<Built, SpecError> {
+    loaded.blame_overrides(|l| build_loaded(l, registry))
+}
+
+fn build_loaded(loaded: &LoadedSpec, registry: &Registry) -> Result<Built, SpecError> {
     let spec = &loaded.spec;
     let tree = Arc::new(robot(loaded)?);
     let mut q = vec![0.0; tree.dof()];

@@ -53,6 +53,8 @@ pub struct LoadedSpec {
     pub path: PathBuf,
     /// Its text (to locate later mistakes).
     pub source: String,
+    /// The `--set PATH=VALUE` overrides applied to it, in order.
+    pub overrides: Vec<String>,
 }
 
 impl LoadedSpec {
@@ -64,6 +66,35 @@ impl LoadedSpec {
     /// A path from the spec, resolved against its folder.
     pub fn resolve(&self, relative: &str) -> PathBuf {
         self.dir().join(relative)
+    }
+
+    /// Runs `check` on the spec. Mistakes are located by what the file
+    /// says, so one that the file without some `--set` overrides does not
+    /// make is blamed on the first override that brings it about, unlocated,
+    /// instead of pointing at a line that does not hold the value.
+    pub fn blame_overrides<T>(
+        &self,
+        check: impl Fn(&LoadedSpec) -> Result<T, SpecError>,
+    ) -> Result<T, SpecError> {
+        let error = match check(self) {
+            Ok(value) => return Ok(value),
+            Err(e) => e,
+        };
+        let fails_alike = |k: usize| {
+            parse(&self.path, self.source.clone(), &self.overrides[..k])
+                .is_ok_and(|l| check(&l).is_err_and(|e| e.message == error.message))
+        };
+        // With all `n` overrides it fails alike; find the fewest that do.
+        let n = self.overrides.len();
+        match (0..n).find(|&k| fails_alike(k)).unwrap_or(n) {
+            0 => Err(error),
+            k => Err(SpecError {
+                line: 0,
+                column: 0,
+                message: format!("--set {}: {}", self.overrides[k - 1], error.message),
+                ..error
+            }),
+        }
     }
 
     /// An error about `needle` (a name or a `field:` as written in the
@@ -131,6 +162,18 @@ fn locate(source: &str, needle: &str, nth: usize) -> (usize, usize) {
 /// Reads and parses `path`, then applies `overrides` (`PATH=VALUE`, e.g.
 /// `scenario.duration=5` or `stages.vkc.tasks.admittance.weight=10`).
 pub fn load_spec(path: &Path, overrides: &[String]) -> Result<LoadedSpec, SpecError> {
+    let source = std::fs::read_to_string(path).map_err(|e| SpecError {
+        file: path.to_path_buf(),
+        line: 0,
+        column: 0,
+        message: format!("cannot read the spec: {e}"),
+        help: None,
+    })?;
+    parse(path, source, overrides)
+}
+
+/// Parses the text `source` of the spec file `path`, then applies `overrides`.
+fn parse(path: &Path, source: String, overrides: &[String]) -> Result<LoadedSpec, SpecError> {
     let plain = |message: String, help: Option<String>| SpecError {
         file: path.to_path_buf(),
         line: 0,
@@ -138,8 +181,6 @@ pub fn load_spec(path: &Path, overrides: &[String]) -> Result<LoadedSpec, SpecEr
         message,
         help,
     };
-    let source = std::fs::read_to_string(path)
-        .map_err(|e| plain(format!("cannot read the spec: {e}"), None))?;
     // `implicit_some`: an optional field is written as its value, `weight: 1e4`.
     let options =
         ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME);
@@ -165,6 +206,7 @@ pub fn load_spec(path: &Path, overrides: &[String]) -> Result<LoadedSpec, SpecEr
         spec,
         path: path.to_path_buf(),
         source,
+        overrides: overrides.to_vec(),
     };
     check_name(&loaded)?;
     Ok(loaded)
@@ -219,11 +261,24 @@ fn explain(code: &ron::Error) -> (String, Option<String>) {
 type OverrideError = (String, Option<String>);
 
 fn apply_override(spec: Spec, assignment: &str) -> Result<Spec, OverrideError> {
-    let (path, value) = assignment
+    let (path, value_text) = assignment
         .split_once('=')
         .ok_or(("expected PATH=VALUE".to_string(), None))?;
-    let value: ron::Value = ron::from_str(value)
-        .map_err(|e| (format!("`{value}` is not a RON value: {}", e.code), None))?;
+    let value: ron::Value = ron::from_str(value_text).map_err(|e| {
+        (
+            format!("`{value_text}` is not a RON value: {}", e.code),
+            None,
+        )
+    })?;
+    // RON reads a bare word as `()`, which would clear an optional field.
+    if value == ron::Value::Unit && value_text.trim() != "()" {
+        return Err((
+            format!("`{value_text}` is not a value"),
+            Some(format!(
+                "write a number, `true`/`false`, or a string in quotes: `\"{value_text}\"`"
+            )),
+        ));
+    }
     // JSON, the overrides' go-between, has no NaN or infinity.
     if let Some(x) = non_finite(&value) {
         return Err((

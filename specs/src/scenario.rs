@@ -28,6 +28,10 @@ pub struct Scenario {
 impl Scenario {
     /// The scenario of `loaded`; `command` names what needs it when it is missing.
     pub fn new(loaded: &LoadedSpec, command: &str) -> Result<Self, SpecError> {
+        loaded.blame_overrides(|l| Self::checked(l, command))
+    }
+
+    fn checked(loaded: &LoadedSpec, command: &str) -> Result<Self, SpecError> {
         let s = Self::spec(loaded, command)?;
         let positive = |v: f64| v.is_finite() && v > 0.0;
         if !positive(s.rate) || !positive(s.duration) {

@@ -440,3 +440,46 @@ fn a_flag_that_would_be_ignored_is_a_usage_error() {
         "{err}"
     );
 }
+
+/// A value given by `--set` is not in the file: its mistake names the
+/// override, not a line of the file; the file's own mistakes stay located.
+#[test]
+fn a_bad_value_given_by_set_names_the_override_not_a_line() {
+    let spec = format!("{}/../specs/ur5e_circle.ron", env!("CARGO_MANIFEST_DIR"));
+    let fine = "stages.arm.tasks.tool.weight=50";
+    for (bad, says) in [
+        (
+            "stages.arm.tasks.tool.gain=-1",
+            "gain must be a finite number ≥ 0",
+        ),
+        ("scenario.rate=-5", "must be finite numbers > 0"),
+    ] {
+        let out = qpstack(&["check", &spec, "--set", fine, "--set", bad]);
+        let err = String::from_utf8(out.stderr).unwrap();
+        assert!(!out.success, "{bad}: {err}");
+        assert!(
+            err.contains(&format!("ur5e_circle.ron: --set {bad}: ")) && err.contains(says),
+            "{bad}: {err}"
+        );
+        assert!(!err.contains(&format!("--set {fine}")), "{bad}: {err}");
+    }
+    let text = shipped("ur5e_circle.ron").replacen("gain: 10", "gain: -1", 1);
+    let path = scratch_dir("set_blame").join("broken.ron");
+    std::fs::write(&path, text).unwrap();
+    let out = qpstack(&["check", path.to_str().unwrap(), "--set", fine]);
+    let err = String::from_utf8(out.stderr).unwrap();
+    let (line, _) = located(&err, "broken.ron");
+    assert!(line > 0 && !err.contains("--set"), "{err}");
+}
+
+/// A bare word is not a value: RON would read it as `()` and clear the field.
+#[test]
+fn a_bare_word_given_by_set_is_refused_with_the_quoted_form() {
+    let spec = format!("{}/../specs/ur5e_circle.ron", env!("CARGO_MANIFEST_DIR"));
+    let out = qpstack(&["check", &spec, "--set", "stages.arm.tasks.tool.weight=abc"]);
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(
+        !out.success && err.contains("`abc` is not a value") && err.contains("\"abc\""),
+        "{err}"
+    );
+}
