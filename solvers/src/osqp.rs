@@ -12,7 +12,7 @@ use qpstack_core::{QpProblem, QpSolution, QpSolver, QpStatus, SolveError};
 use std::time::{Duration, Instant};
 
 /// The loosest tolerance a solve that ran out of iterations continues at.
-const LOOSEST: f64 = 1e-7;
+const LOOSEST: f64 = 1e-6;
 
 /// OSQP's stand-in for an infinite bound.
 const OSQP_INFINITY: f64 = 1e30;
@@ -116,7 +116,7 @@ impl QpSolver for Osqp {
         };
         // On ill-conditioned problems ADMM may not reach the tight tolerance
         // in the iteration limit: continue from where it stopped at 10×
-        // looser tolerances, down to 1e-7, and report `AlmostSolved`.
+        // looser tolerances, down to 1e-6, and report `AlmostSolved`.
         let tight = self.settings.eps;
         let mut eps = tight;
         let mut iterations = 0;
