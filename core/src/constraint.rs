@@ -125,6 +125,11 @@ impl ConstraintRule {
         self.gain
     }
 
+    /// The margin `m`.
+    pub fn margin(&self) -> f64 {
+        self.margin
+    }
+
     /// The slack weight `w`, if the constraint is soft.
     pub fn slack_weight(&self) -> Option<f64> {
         self.slack_weight

@@ -123,6 +123,14 @@ pub trait Task: Send {
     fn value(&self, ctx: &Context, out: &mut DVector<f64>) -> Result<(), TaskError>;
     /// Writes `∂γ/∂x` into `out` (`dim` × world width, zeroed on entry).
     fn gradient(&self, ctx: &Context, out: &mut DMatrix<f64>) -> Result<(), TaskError>;
+    /// `Some((column, sign))` when row `row` is the velocity damper of one
+    /// variable's position limit, held `≤`: its gradient is `sign` (±1) at
+    /// world column `column` and zero elsewhere, and `γ − γ_d` is minus the
+    /// distance to the limit. A stage with acceleration limits makes such
+    /// rows braking-consistent (`stage::acceleration`, (A2)). Default: none.
+    fn limit_row(&self, _row: usize) -> Option<(usize, f64)> {
+        None
+    }
     /// Writes `∂γ/∂t` into `out` (length `dim`, zeroed on entry). Default: zero.
     fn time_derivative(&self, _ctx: &Context, _out: &mut DVector<f64>) -> Result<(), TaskError> {
         Ok(())

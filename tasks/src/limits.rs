@@ -4,6 +4,9 @@
 //! `k(q_min + m − q) ≤ q̇ ≤ k(q_max − m − q)`: the joint slows down as it
 //! nears a limit and stops `m` inside it. Velocity limits are hard bounds on
 //! a stage's variables instead ([`qpstack_core::Stage::limit_velocities`]).
+//! Each row names its variable ([`Task::limit_row`]), so a stage with
+//! acceleration limits caps it at the braking speed `√(2aD)` and keeps it
+//! reachable ([`qpstack_core::stage::acceleration`]).
 
 use nalgebra::{DMatrix, DVector};
 use qpstack_core::constraint::Relation;
@@ -65,6 +68,11 @@ impl Task for PositionLimits {
             out[2 * i + 1] = self.lower[i] - ctx.world.position(c);
         }
         Ok(())
+    }
+
+    fn limit_row(&self, row: usize) -> Option<(usize, f64)> {
+        let c = *self.columns.get(row / 2)?;
+        Some((c, if row % 2 == 0 { 1.0 } else { -1.0 }))
     }
 
     fn gradient(&self, _ctx: &Context, out: &mut DMatrix<f64>) -> Result<(), TaskError> {

@@ -7,7 +7,9 @@
 //! handed to [`Stage::solve`] (the stack keeps one per stage).
 //!
 //! The concepts, one file each: [`linearise`] turns a constraint into rows
-//! over the decision vector, [`level`] turns the rows of one priority level
+//! over the decision vector, [`acceleration`] bounds the change of the
+//! command from the previous tick and makes position dampers
+//! braking-consistent, [`level`] turns the rows of one priority level
 //! into a QP (with the null space of the held equalities), [`report`] says
 //! how each task came out, [`stack`] runs stages in order.
 //!
@@ -34,6 +36,7 @@ use crate::world::{Variables, World};
 use nalgebra::{DMatrix, DVector};
 use thiserror::Error;
 
+pub mod acceleration;
 pub mod level;
 pub mod linearise;
 pub mod report;
@@ -44,6 +47,7 @@ pub use linearise::Linearised;
 pub use report::{StageResult, TaskReport};
 pub use stack::{Stack, StackResult};
 
+use acceleration::Acceleration;
 use linearise::{ensure_len, linearise, Buffers};
 
 /// A task held to a rule at a priority level, under the name its reports,
@@ -145,6 +149,15 @@ pub enum StageError {
         /// The name asked for.
         task: String,
     },
+    /// Acceleration limits of the wrong length, negative or NaN, or a
+    /// period that is not a positive number.
+    #[error("stage `{stage}`: {reason}")]
+    Acceleration {
+        /// The stage.
+        stage: String,
+        /// What is wrong.
+        reason: String,
+    },
     /// A variable listed twice, or a virtual chain that does not exist.
     #[error("stage `{stage}`: {reason}")]
     Layout {
@@ -181,6 +194,8 @@ pub struct Stage {
     objectives: Vec<Box<dyn Objective>>,
     bounds: Vec<(f64, f64)>,
     objective_level: Option<usize>,
+    /// Acceleration limits and the previous command (none by default).
+    accel: Acceleration,
     /// The last tick's QP data, refreshed in place.
     built: StageQp,
     work: Workspace,
@@ -230,6 +245,7 @@ impl Stage {
             objectives: Vec::new(),
             bounds,
             objective_level: None,
+            accel: Acceleration::default(),
             built: StageQp::default(),
             work: Workspace::default(),
         })
@@ -297,6 +313,53 @@ impl Stage {
         &self.bounds
     }
 
+    /// Hard acceleration limits `max` (one per decision variable, in column
+    /// order; `∞` for none) at control period `period` (s): each tick the
+    /// bounds are intersected with `q̇⁻ − a Δt ≤ q̇ ≤ q̇⁻ + a Δt` around the
+    /// previous command ([`set_previous_command`](Self::set_previous_command)),
+    /// and position dampers are made braking-consistent ([`acceleration`]).
+    pub fn limit_accelerations(&mut self, max: &[f64], period: f64) -> Result<(), StageError> {
+        let fail = |reason: String| StageError::Acceleration {
+            stage: self.name.clone(),
+            reason,
+        };
+        if max.len() != self.columns.len() {
+            return Err(fail(format!(
+                "{} acceleration limits for {} variables",
+                max.len(),
+                self.columns.len()
+            )));
+        }
+        if let Some((j, a)) = max.iter().enumerate().find(|(_, a)| !(**a >= 0.0)) {
+            return Err(fail(format!(
+                "the acceleration limit of variable {j} (in the stage's order) must be a number ≥ 0, got {a}"
+            )));
+        }
+        if !(period.is_finite() && period > 0.0) {
+            return Err(fail(format!(
+                "the control period must be a finite number > 0 s, got {period}"
+            )));
+        }
+        self.accel = Acceleration::new(max, period);
+        Ok(())
+    }
+
+    /// The acceleration limits (decision order) and the control period,
+    /// if any variable has one.
+    pub fn acceleration_limits(&self) -> Option<(&[f64], f64)> {
+        self.accel.any().then(|| self.accel.limits())
+    }
+
+    /// The command sent at the previous tick (world width), from which the
+    /// acceleration limits are measured; `None` when none was (the first
+    /// tick, or a failed one after which the robot was stopped): zero.
+    pub fn set_previous_command(&mut self, command: Option<&DVector<f64>>) {
+        let previous = self.accel.previous_mut();
+        for (p, &c) in previous.iter_mut().zip(&self.columns) {
+            *p = command.and_then(|v| v.get(c).copied()).unwrap_or(0.0);
+        }
+    }
+
     /// Optimises the objectives from priority `level` on (default: only at
     /// the last level of the soft tasks).
     pub fn set_objective_level(&mut self, level: usize) {
@@ -319,6 +382,13 @@ impl Stage {
         work.rows.known(known, &self.columns);
         let stage = &self.name;
         let built = &mut self.built;
+        built.bounds.clone_from(&self.bounds);
+        let braking = self.accel.any();
+        if braking {
+            for (j, b) in built.bounds.iter_mut().enumerate() {
+                *b = self.accel.reachable(j, *b);
+            }
+        }
         built.constraints.truncate(self.constraints.len());
         for (i, c) in self.constraints.iter_mut().enumerate() {
             if built.constraints.len() == i {
@@ -326,6 +396,9 @@ impl Stage {
             }
             let lin = &mut built.constraints[i];
             linearise(c, ctx, &self.columns, &mut work.rows, i, lin, stage)?;
+            if braking {
+                acceleration::brake(c, &self.columns, &self.accel, &built.bounds, lin);
+            }
         }
         if work.h.shape() != (width, width) {
             work.h = DMatrix::zeros(width, width);
@@ -382,7 +455,6 @@ impl Stage {
         built.objective_level = self
             .objective_level
             .unwrap_or(built.levels[built.levels.len() - 1]);
-        built.bounds.clone_from(&self.bounds);
         Ok(())
     }
 

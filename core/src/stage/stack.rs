@@ -82,6 +82,15 @@ impl Stack {
         Ok(())
     }
 
+    /// The command sent at the previous tick (world width), from which each
+    /// stage's acceleration limits are measured; `None` for zero (the first
+    /// tick, or after a failed tick when the robot was stopped).
+    pub fn set_previous_command(&mut self, command: Option<&DVector<f64>>) {
+        for stage in &mut self.stages {
+            stage.set_previous_command(command);
+        }
+    }
+
     /// Solves every stage; each sees the velocities earlier stages solved
     /// (into a fresh result: [`solve_into`](Self::solve_into)).
     pub fn solve(&mut self, ctx: &Context) -> Result<StackResult, StageError> {
