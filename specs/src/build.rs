@@ -347,6 +347,12 @@ fn stage(res: &Resolver, s: &StageSpec, registry: &Registry) -> Result<Stage, Sp
         stage.set_objective_level(l);
     }
     let columns = stage.columns().to_vec();
+    if let Some(limits) = &s.acceleration_limits {
+        let (max, period) = accelerations(loaded, world, &columns, limits)?;
+        stage
+            .limit_accelerations(&max, period)
+            .map_err(|e| loaded.error("acceleration_limits", e.to_string(), None))?;
+    }
     if s.tasks.is_empty() && s.objectives.is_empty() {
         return Err(loaded.error(
             &here,
@@ -374,6 +380,75 @@ fn stage(res: &Resolver, s: &StageSpec, registry: &Registry) -> Result<Stage, Sp
         stage.add_objective(objective(res, o, &columns)?);
     }
     Ok(stage)
+}
+
+/// A stage's acceleration limits, one per column (`∞` for none), and the
+/// control period: `max` for every variable, `joints` by name over it; the
+/// period given, else the scenario's.
+fn accelerations(
+    loaded: &LoadedSpec,
+    world: &World,
+    columns: &[usize],
+    limits: &AccelerationLimits,
+) -> Result<(Vec<f64>, f64), SpecError> {
+    let check = |what: &str, a: f64| {
+        if a.is_finite() && a > 0.0 {
+            Ok(a)
+        } else {
+            Err(loaded.error(
+                what,
+                format!("an acceleration limit must be a finite number > 0, got {a}"),
+                Some("write it in rad/s² (m/s² for a prismatic joint)".into()),
+            ))
+        }
+    };
+    let all = limits.max.map(|a| check("max:", a)).transpose()?;
+    let mut max = vec![all.unwrap_or(f64::INFINITY); columns.len()];
+    let names: Vec<String> = columns.iter().map(|&c| world.column_name(c)).collect();
+    for (name, &a) in &limits.joints {
+        let Some(j) = names.iter().position(|n| n == name) else {
+            return Err(loaded.unknown(
+                "joint of this stage",
+                name,
+                names.iter().map(String::as_str),
+            ));
+        };
+        max[j] = check(&format!("\"{name}\""), a)?;
+    }
+    if all.is_none() && limits.joints.is_empty() {
+        return Err(loaded.error(
+            "acceleration_limits",
+            "acceleration limits need `max` (every variable) or `joints` (by name)".into(),
+            Some("write `acceleration_limits: (max: 5.0)`".into()),
+        ));
+    }
+    let rate = loaded.spec.scenario.as_ref().map(|s| s.rate);
+    let period = match (limits.period, rate) {
+        (Some(p), _) if !(p.is_finite() && p > 0.0) => {
+            return Err(loaded.error(
+                "period:",
+                format!("the control period must be a finite number > 0 s, got {p}"),
+                None,
+            ))
+        }
+        (Some(p), Some(r)) if (p * r - 1.0).abs() > 1e-9 => {
+            return Err(loaded.error(
+                "period:",
+                format!("the acceleration limits' period {p} s is not the scenario's 1/{r} s"),
+                Some("leave `period` out: it defaults to the scenario's".into()),
+            ))
+        }
+        (Some(p), _) => p,
+        (None, Some(r)) => 1.0 / r,
+        (None, None) => {
+            return Err(loaded.error(
+                "acceleration_limits",
+                "acceleration limits need the control period, and the spec has no scenario".into(),
+                Some("add `period: 0.002` (s) to `acceleration_limits`".into()),
+            ))
+        }
+    };
+    Ok((max, period))
 }
 
 /// The task a [`TaskKind`] names.

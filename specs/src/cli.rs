@@ -421,6 +421,13 @@ fn print_summary(out: &mut dyn Write, o: &RunOutput, dir: &std::path::Path) -> s
             c.final_value, c.desired, c.final_residual, c.max_residual, c.final_score
         )?;
     }
+    if let Some(c) = s.max_command_change {
+        writeln!(
+            out,
+            "  largest command change between ticks: {c:.4e} ({:.4e} per s)",
+            c / s.dt
+        )?;
+    }
     writeln!(
         out,
         "  soft-limit violations {}; failed ticks {} of {}; degraded ticks {}",

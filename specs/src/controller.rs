@@ -157,6 +157,10 @@ pub struct Controller {
     /// the virtual chains are integrated.
     last: Option<f64>,
     last_velocities: DVector<f64>,
+    /// Whether the last call to `step_into` succeeded: its velocities were
+    /// the command sent (else the robot was stopped, and the acceleration
+    /// limits count from zero).
+    commanded: bool,
     /// A chain's next `χ`, kept from tick to tick.
     chi: Vec<f64>,
     inputs: Inputs,
@@ -175,6 +179,7 @@ impl Controller {
             halves,
             last: None,
             last_velocities: DVector::zeros(0),
+            commanded: false,
             chi: Vec::new(),
             inputs: Inputs::at(0.0),
             initial,
@@ -377,12 +382,30 @@ impl Controller {
     /// nothing (`specs/tests/allocations.rs` asserts it for every shipped
     /// spec). On an error `tick` is partly written and the command to send
     /// is [`stop_command`](Self::stop_command).
+    ///
+    /// Acceleration limits count from the command of the previous call when
+    /// it succeeded, and from zero on the first tick and after a failed one
+    /// (whose command was the stop).
     pub fn step_into(
         &mut self,
         q: &[f64],
         time: f64,
         wrench: Option<&Wrench>,
         tick: &mut Tick,
+    ) -> Result<(), ControllerError> {
+        let commanded = std::mem::replace(&mut self.commanded, false);
+        self.tick_into(q, time, wrench, tick, commanded)?;
+        self.commanded = true;
+        Ok(())
+    }
+
+    fn tick_into(
+        &mut self,
+        q: &[f64],
+        time: f64,
+        wrench: Option<&Wrench>,
+        tick: &mut Tick,
+        commanded: bool,
     ) -> Result<(), ControllerError> {
         let start = Instant::now();
         let wrench = wrench.copied().unwrap_or_else(Wrench::zeros);
@@ -454,6 +477,8 @@ impl Controller {
             world: &self.world,
             inputs: &self.inputs,
         };
+        self.stack
+            .set_previous_command(commanded.then_some(&self.last_velocities));
         self.stack.solve_into(&ctx, &mut tick.stack)?;
         let v = &tick.stack.velocities;
         if self.last_velocities.len() != v.len() {

@@ -185,6 +185,25 @@ pub struct StageSpec {
     /// Hard velocity bounds at this fraction of the joint limits (default 1; `None` for none).
     #[serde(default = "one")]
     pub velocity_limits: Option<f64>,
+    /// Hard acceleration limits around the previous command (default none).
+    #[serde(default)]
+    pub acceleration_limits: Option<AccelerationLimits>,
+}
+
+/// Acceleration limits of a stage's variables, `|q̇ − q̇⁻| ≤ a Δt` (URDF has
+/// no acceleration attribute, so the spec is their source).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AccelerationLimits {
+    /// One limit for every variable of the stage (rad/s², m/s²).
+    #[serde(default)]
+    pub max: Option<f64>,
+    /// Limits of named variables, over `max`.
+    #[serde(default, deserialize_with = "unique::map")]
+    pub joints: BTreeMap<String, f64>,
+    /// The control period `Δt` (s); default `1 / scenario.rate`.
+    #[serde(default)]
+    pub period: Option<f64>,
 }
 
 /// A task held to the constraint rule of Sec. IV-D.

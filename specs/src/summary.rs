@@ -168,6 +168,11 @@ pub struct Summary {
     /// two stages solve one variable.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub base_command_disagreement: Option<MeanMax>,
+    /// The largest change of one joint's command from one tick to the next
+    /// (rad/s or m/s; the first from rest, a failed tick's the stop), for
+    /// every run; with acceleration limits at most `a Δt`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_command_change: Option<f64>,
     /// Ticks × joints outside their soft limits.
     pub joint_limit_violations: usize,
     /// Ticks whose solve failed (the robot was stopped).
