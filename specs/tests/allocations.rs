@@ -44,7 +44,7 @@ fn the_kinematics_update_and_a_gripper_jacobian_allocate_nothing() {
 /// The shipped specs, by file name. Not yet `pr2_arms_squeeze`: its level
 /// with the eliminated tracking rows and the held collision rows still
 /// makes 3 short-lived allocations per tick (3.6 kB at most at once).
-const SHIPPED: [&str; 8] = [
+const SHIPPED: [&str; 9] = [
     "pr2_vkc",
     "pr2_master_slave",
     "pr2_master_slave_sequential",
@@ -53,6 +53,7 @@ const SHIPPED: [&str; 8] = [
     "pr2_arm_priorities",
     "ur5e_waypoints",
     "ur5e_circle",
+    "ur5e_box",
 ];
 
 /// The allocations of each steady-state tick (ticks 10..60 of the closed

@@ -46,6 +46,8 @@ fn every_shipped_spec_checks() {
         "pr2_arm_priorities.ron",
         "ur5e_waypoints.ron",
         "ur5e_circle.ron",
+        "ur5e_box.ron",
+        "pr2_arms_squeeze.ron",
     ] {
         let path = format!("{}/../specs/{spec}", env!("CARGO_MANIFEST_DIR"));
         let out = qpstack(&["check", &path]);
