@@ -441,3 +441,152 @@ fn self_collision_keeps_the_squeezed_arms_apart_and_without_it_they_intersect() 
     let measured = smallest_body_distance(&out, &without);
     assert!(measured < 0.0, "they intersect: {measured:.4} m");
 }
+
+/// The smallest distance between the UR5e's capsules and `ur5e_box`'s shelf
+/// along a run, from its recorded joint positions (exact, not clipped).
+fn smallest_box_distance(out: &RunOutput) -> f64 {
+    let tree = Arc::new(qpstack_robots::ur5e().unwrap());
+    let bodies = qpstack_robots::ur5e_collision_bodies(&tree).unwrap();
+    let shelf = qpstack_core::Body::fixed(
+        &tree,
+        Pose::from_xyz_rpy([-0.49, -0.13, 0.25], [0.0; 3]),
+        qpstack_core::Shape::Box {
+            half_extents: nalgebra::Vector3::new(0.15, 0.15, 0.05),
+        },
+    )
+    .unwrap();
+    let damper = qpstack_tasks::Damper::new(0.05, 0.2, 0.5).unwrap();
+    let task = qpstack_tasks::Collision::new(&tree, bodies, vec![shelf], damper).unwrap();
+    let columns: Vec<Vec<f64>> = UR5E_JOINTS
+        .iter()
+        .map(|j| out.series.column(&format!("q/{j}")).unwrap())
+        .collect();
+    (0..out.series.rows.len())
+        .map(|k| {
+            let q: Vec<f64> = columns.iter().map(|c| c[k]).collect();
+            let world =
+                qpstack_core::World::new(KinematicState::new(tree.clone(), &q).unwrap(), vec![])
+                    .unwrap();
+            task.proximities(&world)
+                .iter()
+                .map(|p| p.distance)
+                .fold(f64::INFINITY, f64::min)
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The largest change of one joint's recorded command between two ticks
+/// (the first from rest), per joint of the UR5e.
+fn largest_command_changes(out: &RunOutput) -> Vec<f64> {
+    UR5E_JOINTS
+        .iter()
+        .map(|j| {
+            let qd = out.series.column(&format!("qd/{j}")).unwrap();
+            std::iter::once(0.0)
+                .chain(qd.iter().copied())
+                .collect::<Vec<_>>()
+                .windows(2)
+                .map(|w| (w[1] - w[0]).abs())
+                .fold(0.0, f64::max)
+        })
+        .collect()
+}
+
+#[test]
+fn the_box_stops_the_ur5e_at_the_safety_distance_and_without_it_the_tool_goes_through() {
+    let with = load("ur5e_box", &[]);
+    let out = run(&with, &Registry::new(), &RunOptions::default()).unwrap();
+    assert_eq!(
+        out.summary.failed_ticks, 0,
+        "{:?}",
+        out.summary.first_failure
+    );
+    let measured = smallest_box_distance(&out);
+    let recorded = out
+        .series
+        .column("arm/box/min_distance")
+        .unwrap()
+        .into_iter()
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        measured >= 0.05 - 1e-4 && (recorded - measured).abs() < 1e-9,
+        "kept out: {measured:.5} m (recorded {recorded:.5} m)"
+    );
+    // It went as close as it may: the target pulled it to the safety distance.
+    assert!(measured < 0.05 + 1e-3, "{measured}");
+    assert!(out.summary.constraints["tool"].final_residual > 0.2);
+    // Without the task the tracking drives the wrist into the shelf.
+    let mut without = with.clone();
+    without.spec.stages[0].tasks.retain(|t| t.name != "box");
+    let out = run(&without, &Registry::new(), &RunOptions::default()).unwrap();
+    let measured = smallest_box_distance(&out);
+    assert!(measured < 0.0, "it goes through: {measured:.4} m");
+}
+
+#[test]
+fn acceleration_limits_bound_every_command_change_and_the_position_limits_hold() {
+    let out = run_spec("ur5e_box", &[]);
+    assert_eq!(out.summary.failed_ticks, 0);
+    assert_eq!(out.summary.joint_limit_violations, 0);
+    within_ur5e_limits(&out);
+    let bound = 3.0 * out.summary.dt; // the spec's `max: 3.0`
+    let changes = largest_command_changes(&out);
+    assert!(
+        changes.iter().all(|c| *c <= bound + 1e-9),
+        "{changes:?} against {bound}"
+    );
+    let reported = out.summary.max_command_change.unwrap();
+    let largest = changes.iter().copied().fold(0.0, f64::max);
+    assert!(
+        (reported - largest).abs() < 1e-12,
+        "{reported} vs {largest}"
+    );
+    // The limit binds: the tracking alone would jump at once.
+    assert!(largest > 0.99 * bound, "{largest}");
+    let free = run_spec(
+        "ur5e_box",
+        &["stages.arm.acceleration_limits=None".to_string()],
+    );
+    assert!(free.summary.max_command_change.unwrap() > 10.0 * bound);
+}
+
+#[test]
+fn a_joint_started_past_its_limit_is_driven_back_within_the_acceleration_limits() {
+    // The shoulder pan 0.037 rad past its damper's edge (2π − 0.05).
+    let mut loaded = load("ur5e_box", &[]);
+    loaded
+        .spec
+        .robot
+        .initial
+        .insert("shoulder_pan_joint".into(), 6.27);
+    let out = run(&loaded, &Registry::new(), &RunOptions::default()).unwrap();
+    assert_eq!(
+        out.summary.failed_ticks, 0,
+        "{:?}",
+        out.summary.first_failure
+    );
+    assert_eq!(out.summary.degraded_ticks, 0);
+    let bound = 3.0 * out.summary.dt;
+    assert!(largest_command_changes(&out)
+        .iter()
+        .all(|c| *c <= bound + 1e-9));
+    let pan = out.series.column("q/shoulder_pan_joint").unwrap();
+    let edge = std::f64::consts::TAU - 0.05;
+    assert!(
+        pan[0] > edge && *pan.last().unwrap() <= edge + 1e-6,
+        "{:?}",
+        pan.last()
+    );
+}
+
+#[test]
+fn every_run_reports_its_largest_command_change() {
+    let out = run_spec("ur5e_circle", &["scenario.duration=0.2".to_string()]);
+    let reported = out.summary.max_command_change.unwrap();
+    let largest = largest_command_changes(&out)
+        .into_iter()
+        .fold(0.0, f64::max);
+    assert!(reported > 0.0 && (reported - largest).abs() < 1e-12);
+    let json = serde_json::to_value(&out.summary).unwrap();
+    assert_eq!(json["max_command_change"].as_f64(), Some(reported));
+}

@@ -442,3 +442,57 @@ fn a_flag_that_would_be_ignored_is_a_usage_error() {
         "{err}"
     );
 }
+
+#[test]
+fn bad_acceleration_limits_are_located_with_a_fix() {
+    let here = "acceleration_limits: (max: 3.0)";
+    let line_of = |to: &str| {
+        shipped("ur5e_box.ron")
+            .replacen(here, to, 1)
+            .lines()
+            .position(|l| l.contains("acceleration_limits:"))
+            .unwrap()
+            + 1
+    };
+    let cases = [
+        (
+            "negative",
+            "acceleration_limits: (max: -1.0)",
+            "finite number > 0",
+        ),
+        (
+            "zero",
+            "acceleration_limits: (max: 0.0)",
+            "finite number > 0",
+        ),
+        ("nan", "acceleration_limits: (max: NaN)", "NaN"),
+        (
+            "unknown joint",
+            "acceleration_limits: (joints: {\"elbow_jiont\": 2.0})",
+            "elbow_joint",
+        ),
+        ("empty", "acceleration_limits: ()", "`max`"),
+        (
+            "period",
+            "acceleration_limits: (max: 3.0, period: 0.005)",
+            "scenario",
+        ),
+    ];
+    for (test, to, what) in cases {
+        let err = check_broken_in("ur5e_box.ron", test, here, to);
+        assert!(err.contains(what), "{test}: {err}");
+        let (line, _) = located(&err, "broken.ron");
+        assert!(
+            line == line_of(to) || test == "nan",
+            "{test}: line {line}: {err}"
+        );
+    }
+    // Without a scenario the period must be given.
+    let text = shipped("ur5e_box.ron");
+    let cut = text.find("    scenario:").unwrap();
+    let path = scratch_dir("accel-no-scenario").join("broken.ron");
+    std::fs::write(&path, format!("{})\n", &text[..cut])).unwrap();
+    let out = qpstack(&["check", path.to_str().unwrap()]);
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(!out.success && err.contains("add `period"), "{err}");
+}
