@@ -5,7 +5,8 @@
 //! - [`mod@pr2`]: the PR2 (mobile base, torso and both 7-DOF arms; 18 variables);
 //! - [`mod@ur5e`]: the Universal Robots UR5e (a fixed-base 6-DOF arm; 6 variables).
 //!
-//! Both come with conservative collision capsules ([`mod@collision`]).
+//! Both come with conservative collision capsules ([`mod@collision`]); a
+//! URDF's own `<collision>` primitives are read by [`urdf_collision`].
 //!
 //! Each shipped robot has its own default options ([`default_options`]): the
 //! PR2 comes with its mobile base, the UR5e without one.
@@ -15,11 +16,13 @@ pub mod collision;
 pub mod pr2;
 pub mod ur5e;
 pub mod urdf;
+pub mod urdf_collision;
 
 pub use collision::{pr2_collision_bodies, ur5e_collision_bodies};
 pub use pr2::{pr2, pr2_with, PR2_GRIPPERS, PR2_TORSO, PR2_TORSO_HEIGHT};
 pub use ur5e::{ur5e, ur5e_options, ur5e_with, UR5E_JOINTS, UR5E_TOOL, UR5E_URDF};
 pub use urdf::{load_urdf, parse_urdf, UrdfError, UrdfOptions};
+pub use urdf_collision::{load_urdf_collision, parse_urdf_collision, UrdfCollision};
 
 use qpstack_core::KinematicTree;
 

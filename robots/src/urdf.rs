@@ -4,8 +4,11 @@
 //! - Links (names only) and joints: type, parent, child, origin (`xyz`, `rpy`),
 //!   axis, `<limit>` (lower, upper, velocity), `<safety_controller>` soft
 //!   limits, and `<mimic>` (followed: a mimic joint is not a variable).
-//! - Ignored: inertias, visuals, collisions, meshes, materials, transmissions,
-//!   Gazebo and sensor extensions.
+//! - Ignored here: inertias, visuals, meshes, materials, transmissions,
+//!   Gazebo and sensor extensions; `<collision>` primitives are read
+//!   separately ([`crate::urdf_collision`]).
+//! - URDF's `<limit>` has no acceleration attribute: acceleration limits
+//!   come from a spec (`acceleration_limits`).
 //! - `floating` and `planar` joints are not supported (an error names them).
 //! - A joint without a `<limit>` element is unlimited; a safety controller
 //!   without soft limits (both 0) leaves the soft limits at the hard ones.
