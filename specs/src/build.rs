@@ -195,6 +195,25 @@ fn collision_bodies(
         };
         robot = shipped.map_err(|e| loaded.error("shipped:", e.to_string(), None))?;
     }
+    if c.from_urdf {
+        let Some(urdf) = &loaded.spec.robot.urdf else {
+            return Err(loaded.error(
+                "from_urdf:",
+                "`from_urdf: true` reads the `urdf:` robot's <collision> elements, and this robot is a shipped model (whose URDF has none)".into(),
+                Some("write `shipped: true` for the model's capsules".into()),
+            ));
+        };
+        let read = qpstack_robots::load_urdf_collision(&loaded.resolve(urdf), tree)
+            .map_err(|e| loaded.error("from_urdf:", e.to_string(), None))?;
+        // A link the spec gives bodies keeps only the spec's.
+        let mut named = Vec::new();
+        for b in &c.bodies {
+            if let Some(l) = &b.link {
+                named.push(link_in(loaded, tree, l)?);
+            }
+        }
+        robot.extend(read.bodies.into_iter().filter(|b| !named.contains(&b.link)));
+    }
     for b in &c.bodies {
         let link = b.link.as_ref().ok_or_else(|| {
             loaded.error(

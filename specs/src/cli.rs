@@ -313,6 +313,18 @@ fn dispatch(command: Command, out: &mut dyn Write, registry: &Registry) -> Resul
                 controller.backend_name()
             )
             .map_err(io)?;
+            if let (true, Some(urdf)) = (
+                loaded.spec.collision.from_urdf,
+                loaded.spec.robot.urdf.as_deref(),
+            ) {
+                let tree = controller.world().state.tree();
+                let read = qpstack_robots::load_urdf_collision(&loaded.resolve(urdf), tree)
+                    .map_err(|e| e.to_string())?;
+                for skipped in &read.skipped {
+                    writeln!(out, "  collision: skipped {skipped} (not a primitive)")
+                        .map_err(io)?;
+                }
+            }
             Ok(Outcome::Done)
         }
         Command::Kinematics {

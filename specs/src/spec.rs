@@ -83,6 +83,11 @@ pub struct CollisionSpec {
     /// The shipped model's conservative capsule set (`pr2`, `ur5e`; default false).
     #[serde(default)]
     pub shipped: bool,
+    /// The `urdf:` robot's own `<collision>` primitives (spheres, cylinders
+    /// as capsules, boxes; meshes skipped), default false. A link given
+    /// `bodies` here keeps only those.
+    #[serde(default)]
+    pub from_urdf: bool,
     /// More bodies, each on a robot link.
     #[serde(default)]
     pub bodies: Vec<BodySpec>,

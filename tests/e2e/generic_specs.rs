@@ -590,3 +590,63 @@ fn every_run_reports_its_largest_command_change() {
     let json = serde_json::to_value(&out.summary).unwrap();
     assert_eq!(json["max_command_change"].as_f64(), Some(reported));
 }
+
+/// A one-joint robot whose URDF has a box, a cylinder, a sphere and a mesh
+/// as `<collision>` elements.
+const COLLIDING_URDF: &str = r#"<?xml version="1.0"?>
+<robot name="two_links">
+  <link name="base">
+    <collision><origin xyz="0 0 0.05"/><geometry><box size="0.4 0.2 0.1"/></geometry></collision>
+  </link>
+  <link name="arm">
+    <collision><origin xyz="0.25 0 0" rpy="0 1.5707963267948966 0"/>
+      <geometry><cylinder radius="0.04" length="0.5"/></geometry></collision>
+    <collision><origin xyz="0.5 0 0"/><geometry><sphere radius="0.06"/></geometry></collision>
+    <collision><geometry><mesh filename="package://two_links/arm.stl"/></geometry></collision>
+  </link>
+  <joint name="j" type="revolute">
+    <parent link="base"/><child link="arm"/><origin xyz="0 0 0.3"/><axis xyz="0 0 1"/>
+    <limit lower="-1" upper="1" velocity="2" effort="1"/>
+  </joint>
+</robot>"#;
+
+/// The spec of that robot with `from_urdf` bodies (and `bodies`), a world
+/// sphere above the arm's tip, one tick of a `Collision` task.
+fn from_urdf_spec(dir: &std::path::Path, bodies: &str) -> std::path::PathBuf {
+    std::fs::write(dir.join("two_links.urdf"), COLLIDING_URDF).unwrap();
+    let spec = format!(
+        r#"Spec(name: "from_urdf", robot: (urdf: "two_links.urdf"), groups: {{"arm": ["j"]}},
+  collision: (from_urdf: true, bodies: [{bodies}],
+    world: [(position: [0.5, 0, 0.6], sphere: (radius: 0.1))]),
+  stages: [(name: "s", variables: ["arm"],
+    tasks: [(name: "keep_out", kind: Collision(links: ["arm"], min_distance: 0.01, influence_distance: 1.0))])],
+  scenario: (rate: 200, duration: 0.005))"#
+    );
+    let path = dir.join("from_urdf.ron");
+    std::fs::write(&path, spec).unwrap();
+    path
+}
+
+#[test]
+fn a_urdf_s_collision_primitives_are_the_spec_s_bodies_and_spec_bodies_replace_a_link_s() {
+    let dir = scratch_dir("from-urdf");
+    let distance = |path: &std::path::Path| {
+        let loaded = qpstack_specs::load::load_spec(path, &[]).unwrap();
+        let out = run(&loaded, &Registry::new(), &RunOptions::default()).unwrap();
+        out.series.column("s/keep_out/min_distance").unwrap()[0]
+    };
+    // The URDF's sphere (r 0.06 at the arm's tip, 0.3 m up) is nearest.
+    let path = from_urdf_spec(&dir, "");
+    assert!((distance(&path) - (0.3 - 0.16)).abs() < 1e-9);
+    let out = qpstack(&["check", path.to_str().unwrap()]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(out.success && text.contains("skipped arm: mesh"), "{text}");
+    // A spec body on `arm` (a 1 cm ball at its origin) replaces its three.
+    let path = from_urdf_spec(&dir, r#"(link: "arm", sphere: (radius: 0.01))"#);
+    let expected = (0.5f64 * 0.5 + 0.3 * 0.3).sqrt() - 0.11;
+    assert!(
+        (distance(&path) - expected).abs() < 1e-9,
+        "{}",
+        distance(&path)
+    );
+}
