@@ -121,7 +121,7 @@ fn a_joint_started_outside_its_limit_is_driven_back_without_an_infeasible_tick()
     assert!(max_change(&v) <= a * dt + 1e-9);
     assert!(v[0] < 0.0 && v[0] >= -a * dt - 1e-12, "first {}", v[0]);
     let last = *q.last().unwrap();
-    assert!(last <= 0.95 && last >= -0.95, "back inside: {last}");
+    assert!((-0.95..=0.95).contains(&last), "back inside: {last}");
 }
 
 #[test]
