@@ -436,7 +436,7 @@ fn print_summary(out: &mut dyn Write, o: &RunOutput, dir: &std::path::Path) -> s
     if let Some(c) = s.max_command_change {
         writeln!(
             out,
-            "  largest command change between ticks: {c:.4e} ({:.4e} per s)",
+            "  largest command change between ticks: {c:.4e} (over Δt: {:.4e} rad/s²)",
             c / s.dt
         )?;
     }
