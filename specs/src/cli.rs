@@ -313,6 +313,18 @@ fn dispatch(command: Command, out: &mut dyn Write, registry: &Registry) -> Resul
                 controller.backend_name()
             )
             .map_err(io)?;
+            if let (true, Some(urdf)) = (
+                loaded.spec.collision.from_urdf,
+                loaded.spec.robot.urdf.as_deref(),
+            ) {
+                let tree = controller.world().state.tree();
+                let read = qpstack_robots::load_urdf_collision(&loaded.resolve(urdf), tree)
+                    .map_err(|e| e.to_string())?;
+                for skipped in &read.skipped {
+                    writeln!(out, "  collision: skipped {skipped} (not a primitive)")
+                        .map_err(io)?;
+                }
+            }
             Ok(Outcome::Done)
         }
         Command::Kinematics {
@@ -419,6 +431,13 @@ fn print_summary(out: &mut dyn Write, o: &RunOutput, dir: &std::path::Path) -> s
             out,
             "  task {name}: final value {:.4e} (desired {:.4e}), residual {:.2e} (max {:.2e}), score {:.2e}",
             c.final_value, c.desired, c.final_residual, c.max_residual, c.final_score
+        )?;
+    }
+    if let Some(c) = s.max_command_change {
+        writeln!(
+            out,
+            "  largest command change between ticks: {c:.4e} (over Δt: {:.4e} rad/s²)",
+            c / s.dt
         )?;
     }
     writeln!(
