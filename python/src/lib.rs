@@ -18,11 +18,18 @@ use qpstack_core::{Pose, QpProblem, Twist, Wrench};
 use qpstack_solvers::Backend;
 use qpstack_specs::controller::TaskHandle;
 use qpstack_specs::controller::{Controller as RustController, ControllerError as RustError};
-use qpstack_specs::load::{load_spec, SpecError as RustSpecError};
+use qpstack_specs::load::{load_spec, LoadedSpec, SpecError as RustSpecError};
 use qpstack_specs::registry::Registry;
 use qpstack_specs::runner::{run as run_spec, RunError, RunOptions};
 use std::collections::HashMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{mpsc, Arc};
+use std::time::Duration;
+use task::{Failure, Shared};
+
+mod spec;
+mod task;
 
 create_exception!(
     qpstack,
@@ -63,6 +70,67 @@ fn spec_error(py: Python<'_>, e: &RustSpecError) -> PyErr {
 
 fn controller_error(e: &RustError) -> PyErr {
     ControllerError::new_err(e.to_string())
+}
+
+/// A Python task's failure as the exception to raise: `ValueError` for a
+/// wrong shape or dtype, else `ControllerError`; the exception the callable
+/// raised, if any, is its `__cause__` (with its traceback).
+fn task_failure(py: Python<'_>, failure: Failure, message: String) -> PyErr {
+    let err = if failure.shape {
+        PyValueError::new_err(message)
+    } else {
+        ControllerError::new_err(message)
+    };
+    err.set_cause(py, failure.cause);
+    err
+}
+
+/// A spec error, caused by the exception a task factory raised, if any.
+fn spec_failure(py: Python<'_>, e: RustSpecError, shared: &Shared) -> PyErr {
+    let err = spec_error(py, &spec::relabel(e));
+    if let Some(cause) = shared.take().and_then(|f| f.cause) {
+        err.set_cause(py, Some(cause));
+    }
+    err
+}
+
+/// The `tasks=` argument: `{name: factory}` or None.
+fn tasks_dict<'a, 'py>(
+    tasks: Option<&'a Bound<'py, PyAny>>,
+) -> PyResult<Option<&'a Bound<'py, PyDict>>> {
+    match tasks {
+        Some(t) if !t.is_none() => t.downcast::<PyDict>().map(Some).map_err(|_| {
+            pyo3::exceptions::PyTypeError::new_err("tasks must be a dict {name: factory}")
+        }),
+        _ => Ok(None),
+    }
+}
+
+/// A spec as given to `run`: a file (with its overrides) or a dict, read
+/// while the GIL is held.
+enum SpecSource {
+    File(PathBuf),
+    Dict(Box<LoadedSpec>),
+}
+
+impl SpecSource {
+    fn new(py: Python<'_>, spec: &Bound<'_, PyAny>, overrides: &[String]) -> PyResult<Self> {
+        if spec.downcast::<PyDict>().is_ok() {
+            if !overrides.is_empty() {
+                return Err(PyValueError::new_err(
+                    "overrides apply to spec files; change the dict instead",
+                ));
+            }
+            let base = std::env::current_dir().unwrap_or_else(|_| PathBuf::from("."));
+            let loaded = spec::loaded_from_dict(spec, &base)
+                .map_err(|e| spec_error(py, &spec::relabel(e)))?;
+            return Ok(Self::Dict(Box::new(loaded)));
+        }
+        let path: PathBuf = spec.extract().map_err(|_| {
+            pyo3::exceptions::PyTypeError::new_err("spec must be a path to a RON file or a dict")
+        })?;
+        Ok(Self::File(path))
+    }
 }
 
 fn solve_error(py: Python<'_>, e: &qpstack_core::SolveError) -> PyErr {
@@ -220,28 +288,70 @@ fn json_to_py(py: Python<'_>, json: &str) -> PyResult<PyObject> {
 struct Controller {
     inner: RustController,
     handles: HashMap<String, TaskHandle>,
+    /// Where its Python tasks leave their failures.
+    shared: Arc<Shared>,
+}
+
+impl Controller {
+    fn build(
+        py: Python<'_>,
+        loaded: &LoadedSpec,
+        tasks: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let shared = Arc::new(Shared::default());
+        let registry = task::registry(tasks_dict(tasks)?, &shared)?;
+        let inner = RustController::from_spec(loaded, &registry)
+            .map_err(|e| spec_failure(py, e, &shared))?;
+        shared.clear();
+        Ok(Self {
+            inner,
+            handles: HashMap::new(),
+            shared,
+        })
+    }
 }
 
 #[pymethods]
 impl Controller {
     /// The controller of the RON spec at `path`, with `overrides` applied
     /// (a dict `{"stages.arms.tasks.x.weight": 50.0}` or a list of
-    /// `"PATH=VALUE"` strings, as `qpstack run --set`). Raises SpecError.
+    /// `"PATH=VALUE"` strings, as `qpstack run --set`). `tasks`: Python
+    /// tasks `{name: factory}` for the spec's `Custom(name: ..., params:
+    /// ...)` (see `TaskContext`). Raises SpecError (its `__cause__` the
+    /// exception a factory raised, if one did).
     #[staticmethod]
-    #[pyo3(signature = (path, overrides = None))]
+    #[pyo3(signature = (path, overrides = None, tasks = None))]
     fn from_spec(
         py: Python<'_>,
         path: PathBuf,
         overrides: Option<&Bound<'_, PyAny>>,
+        tasks: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let overrides = override_strings(overrides)?;
         let loaded = load_spec(&path, &overrides).map_err(|e| spec_error(py, &e))?;
-        let inner =
-            RustController::from_spec(&loaded, &Registry::new()).map_err(|e| spec_error(py, &e))?;
-        Ok(Self {
-            inner,
-            handles: HashMap::new(),
-        })
+        Self::build(py, &loaded, tasks)
+    }
+
+    /// The controller of a spec given as a dict shaped as the RON file
+    /// (structs as dicts, `Custom(...)` as `{"Custom": {...}}`, a variant
+    /// without fields as its name), read by the same schema: every field
+    /// works, and a mistake is a SpecError naming the dict path or, past
+    /// reading, the loader's message located in `to_ron(spec)`'s text.
+    /// Relative paths (a URDF) resolve against the current directory.
+    /// `tasks` as for `from_spec`.
+    #[staticmethod]
+    #[pyo3(signature = (spec, tasks = None))]
+    fn from_dict(
+        py: Python<'_>,
+        spec: &Bound<'_, PyAny>,
+        tasks: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        match SpecSource::new(py, spec, &[])? {
+            SpecSource::Dict(loaded) => Self::build(py, &loaded, tasks),
+            SpecSource::File(_) => Err(pyo3::exceptions::PyTypeError::new_err(
+                "from_dict takes a dict (a spec file: from_spec)",
+            )),
+        }
     }
 
     /// One control tick at time `t` (s) with the measured joint positions
@@ -267,10 +377,14 @@ impl Controller {
             }
             _ => None,
         };
-        let tick = self
-            .inner
-            .step(&q, t, wrench.as_ref())
-            .map_err(|e| controller_error(&e))?;
+        self.shared.clear();
+        let tick =
+            self.inner
+                .step(&q, t, wrench.as_ref())
+                .map_err(|e| match self.shared.take() {
+                    Some(f) => task_failure(py, f, e.to_string()),
+                    None => controller_error(&e),
+                })?;
         let out = PyDict::new(py);
         out.set_item(
             "joint_velocities",
@@ -416,41 +530,135 @@ enum RunFailure {
     Other(String),
 }
 
+/// How often `run` looks for a signal (Ctrl-C) while the loop runs.
+const SIGNAL_POLL: Duration = Duration::from_millis(5);
+
+/// The loop of `run`, on a thread of its own without the GIL.
+fn run_loop(
+    source: &SpecSource,
+    overrides: &[String],
+    registry: &Registry,
+    backend: Option<Backend>,
+    out: Option<&Path>,
+    stop: &AtomicBool,
+) -> Result<String, RunFailure> {
+    let from_file;
+    let loaded = match source {
+        SpecSource::File(path) => {
+            from_file = load_spec(path, overrides).map_err(RunFailure::Spec)?;
+            &from_file
+        }
+        SpecSource::Dict(loaded) => loaded,
+    };
+    let options = RunOptions {
+        backend,
+        out,
+        overrides: overrides.to_vec(),
+        stop: Some(stop),
+        ..RunOptions::default()
+    };
+    let output = run_spec(loaded, registry, &options).map_err(|e| match e {
+        RunError::Spec(s) => RunFailure::Spec(s),
+        other => RunFailure::Other(other.to_string()),
+    })?;
+    serde_json::to_string(&output.summary).map_err(|e| RunFailure::Other(e.to_string()))
+}
+
 /// Runs the spec's simulated scenario, as `qpstack run` does, and returns
-/// its summary as a dict (the content of `summary.json`). `out`: write the
-/// outputs (summary.json, timeseries.csv, figures, replay.html) into this
-/// folder. `solver`: a backend instead of the spec's. The GIL is released
-/// while the loop runs. Raises SpecError, ControllerError.
+/// its summary as a dict (the content of `summary.json`). `spec`: a RON
+/// file or a dict (as `Controller.from_dict`; no `overrides` then). `out`:
+/// write the outputs (summary.json, timeseries.csv, figures, replay.html)
+/// into this folder. `solver`: a backend instead of the spec's. `tasks`:
+/// Python tasks, as `Controller.from_spec`.
+///
+/// The loop runs on its own thread without the GIL (Python tasks take it
+/// per call) while this thread checks for signals every 5 ms. Ctrl-C
+/// (SIGINT) stops the run at the end of a tick: what ran is written with
+/// `"complete": false` and the KeyboardInterrupt is raised, the partial
+/// summary as its attribute `summary`. A Python task that raises or returns
+/// a wrong shape stops the run the same way and its exception is raised
+/// (ControllerError or ValueError, `__cause__` the task's exception,
+/// `summary` the partial summary). Raises SpecError, ControllerError.
 #[pyfunction]
-#[pyo3(signature = (spec, out = None, overrides = None, solver = None))]
+#[pyo3(signature = (spec, out = None, overrides = None, solver = None, tasks = None))]
 fn run(
     py: Python<'_>,
-    spec: PathBuf,
+    spec: &Bound<'_, PyAny>,
     out: Option<PathBuf>,
     overrides: Option<&Bound<'_, PyAny>>,
     solver: Option<&str>,
+    tasks: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<PyObject> {
     let overrides = override_strings(overrides)?;
     let backend = solver.map(backend).transpose()?;
-    let result = py.allow_threads(|| -> Result<String, RunFailure> {
-        let loaded = load_spec(&spec, &overrides).map_err(RunFailure::Spec)?;
-        let options = RunOptions {
-            backend,
-            out: out.as_deref(),
-            overrides: overrides.clone(),
-            ..RunOptions::default()
-        };
-        let output = run_spec(&loaded, &Registry::new(), &options).map_err(|e| match e {
-            RunError::Spec(s) => RunFailure::Spec(s),
-            other => RunFailure::Other(other.to_string()),
-        })?;
-        serde_json::to_string(&output.summary).map_err(|e| RunFailure::Other(e.to_string()))
+    let shared = Arc::new(Shared::default());
+    let registry = task::registry(tasks_dict(tasks)?, &shared)?;
+    let source = SpecSource::new(py, spec, &overrides)?;
+    let (source, overrides, registry, out, stop) = (
+        &source,
+        &overrides[..],
+        &registry,
+        out.as_deref(),
+        &shared.stop,
+    );
+    let (done, finished) = mpsc::channel::<()>();
+    let (result, interrupt) = py.allow_threads(move || {
+        std::thread::scope(|s| {
+            let worker = s.spawn(move || {
+                // Dropped when the loop ends, however it ends: wakes the poll.
+                let _done = done;
+                run_loop(source, overrides, registry, backend, out, stop)
+            });
+            let mut interrupt = None;
+            while let Err(mpsc::RecvTimeoutError::Timeout) = finished.recv_timeout(SIGNAL_POLL) {
+                if interrupt.is_none() {
+                    // Signal handlers run on the main thread only; elsewhere this is Ok.
+                    if let Err(e) = Python::with_gil(|py| py.check_signals()) {
+                        stop.store(true, Ordering::Relaxed);
+                        interrupt = Some(e);
+                    }
+                }
+            }
+            let result = worker
+                .join()
+                .unwrap_or_else(|_| Err(RunFailure::Other("the run panicked".into())));
+            (result, interrupt)
+        })
     });
-    match result {
-        Ok(json) => json_to_py(py, &json),
-        Err(RunFailure::Spec(e)) => Err(spec_error(py, &e)),
-        Err(RunFailure::Other(m)) => Err(ControllerError::new_err(m)),
+    let summary = match &result {
+        Ok(json) => Some(json_to_py(py, json)?),
+        Err(_) => None,
+    };
+    let with_summary = |err: PyErr| {
+        if let Some(s) = &summary {
+            // See `spec_error`: only fails on memory exhaustion.
+            let _ = err.value(py).setattr("summary", s.clone_ref(py));
+        }
+        err
+    };
+    if let Some(e) = interrupt {
+        return Err(with_summary(e));
     }
+    match result {
+        Err(RunFailure::Spec(e)) => Err(spec_failure(py, e, &shared)),
+        Err(RunFailure::Other(m)) => Err(ControllerError::new_err(m)),
+        Ok(_) => match shared.take() {
+            Some(f) => {
+                let message = f.message.clone();
+                Err(with_summary(task_failure(py, f, message)))
+            }
+            None => summary.ok_or_else(|| ControllerError::new_err("the run gave no summary")),
+        },
+    }
+}
+
+/// The spec dict as RON text (what `Controller.from_dict` reads it as; save
+/// it and `from_spec` loads the same spec). Raises SpecError.
+#[pyfunction]
+fn to_ron(py: Python<'_>, spec: &Bound<'_, PyAny>) -> PyResult<String> {
+    spec::spec_from_dict(spec)
+        .and_then(|s| spec::to_ron(&s))
+        .map_err(|e| spec_error(py, &e))
 }
 
 /// The `qpstack kinematics` report as a dict: `joints` (Jacobian column
@@ -553,6 +761,8 @@ fn _qpstack(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(kinematics, m)?)?;
     m.add_function(wrap_pyfunction!(solve_qp, m)?)?;
     m.add_function(wrap_pyfunction!(backends, m)?)?;
+    m.add_function(wrap_pyfunction!(to_ron, m)?)?;
+    m.add_class::<task::TaskContext>()?;
     m.add("QpstackError", py.get_type::<QpstackError>())?;
     m.add("SpecError", py.get_type::<SpecError>())?;
     m.add("ControllerError", py.get_type::<ControllerError>())?;

@@ -1,0 +1,86 @@
+//! A spec given as a Python dict, shaped as serde reads the RON spec: a
+//! struct is a dict of its fields, an enum variant a one-key dict
+//! (`{"Custom": {"name": ..., "params": {...}}}`) or, without fields, its
+//! name (`"Dense"`), an optional field its value or None. The dict is read
+//! by the same serde schema as a file (`pythonize`), every field included;
+//! a mistake there is a `SpecError` naming the dict path
+//! (`stages.0.tasks.1.kind`). The spec is then written as RON text (what
+//! `to_ron` returns) and that text is the `LoadedSpec`'s source, so later
+//! mistakes (an unknown frame, a bad gain) are the loader's own messages,
+//! located in that text.
+
+use pyo3::prelude::*;
+use qpstack_specs::load::{LoadedSpec, SpecError};
+use qpstack_specs::spec::Spec;
+use std::path::{Path, PathBuf};
+
+/// The name a spec from a dict has in its errors.
+pub(crate) const DICT: &str = "<dict>";
+
+fn plain(message: String) -> SpecError {
+    SpecError {
+        file: PathBuf::from(DICT),
+        line: 0,
+        column: 0,
+        message,
+        help: None,
+    }
+}
+
+/// The dict path of a serde error, as `--set` writes it (`stages.0.kind`).
+fn dotted(path: &serde_path_to_error::Path) -> String {
+    use serde_path_to_error::Segment;
+    let parts: Vec<String> = path
+        .iter()
+        .filter_map(|s| match s {
+            Segment::Seq { index } => Some(index.to_string()),
+            Segment::Map { key } => Some(key.clone()),
+            Segment::Enum { .. } | Segment::Unknown => None,
+        })
+        .collect();
+    parts.join(".")
+}
+
+/// The dict `obj` read as a spec.
+pub(crate) fn spec_from_dict(obj: &Bound<'_, PyAny>) -> Result<Spec, SpecError> {
+    let mut de = pythonize::Depythonizer::from_object(obj);
+    serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let at = dotted(e.path());
+        let inner = e.into_inner();
+        plain(if at.is_empty() || at == "?" {
+            inner.to_string()
+        } else {
+            format!("{at}: {inner}")
+        })
+    })
+}
+
+/// The spec as RON text, which `load_spec` reads back as the same spec.
+pub(crate) fn to_ron(spec: &Spec) -> Result<String, SpecError> {
+    let config = ron::ser::PrettyConfig::default().struct_names(true);
+    ron::ser::to_string_pretty(spec, config)
+        .map_err(|e| plain(format!("cannot write the spec as RON: {e}")))
+}
+
+/// The dict `obj` as a loaded spec whose relative paths (a URDF, CSV
+/// tables) resolve against `base`.
+pub(crate) fn loaded_from_dict(
+    obj: &Bound<'_, PyAny>,
+    base: &Path,
+) -> Result<LoadedSpec, SpecError> {
+    let spec = spec_from_dict(obj)?;
+    let source = to_ron(&spec)?;
+    Ok(LoadedSpec {
+        spec,
+        path: base.join(DICT),
+        source,
+    })
+}
+
+/// A `SpecError` of a dict spec names the dict, not `base/<dict>`.
+pub(crate) fn relabel(mut e: SpecError) -> SpecError {
+    if e.file.file_name().is_some_and(|n| n == DICT) {
+        e.file = PathBuf::from(DICT);
+    }
+    e
+}
