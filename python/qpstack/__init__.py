@@ -17,10 +17,13 @@ from ._qpstack import (
     QpstackError,
     SolveError,
     SpecError,
+    TaskContext,
     backends,
     kinematics,
     run,
     solve_qp,
+    spec_dict,
+    to_ron,
 )
 
 __all__ = [
@@ -29,8 +32,11 @@ __all__ = [
     "QpstackError",
     "SolveError",
     "SpecError",
+    "TaskContext",
     "backends",
     "kinematics",
     "run",
     "solve_qp",
+    "spec_dict",
+    "to_ron",
 ]

@@ -652,8 +652,25 @@ fn run(
     }
 }
 
-/// The spec dict as RON text (what `Controller.from_dict` reads it as; save
-/// it and `from_spec` loads the same spec). Raises SpecError.
+/// The spec file at `path` (with `overrides`) as the dict
+/// `Controller.from_dict` reads: load a spec, change it in code, build it.
+/// Raises SpecError.
+#[pyfunction]
+#[pyo3(signature = (path, overrides = None))]
+fn spec_dict<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    overrides: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let overrides = override_strings(overrides)?;
+    let loaded = load_spec(&path, &overrides).map_err(|e| spec_error(py, &e))?;
+    pythonize::pythonize(py, &loaded.spec).map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
+/// The spec dict as RON text: the text the line and column of a
+/// `from_dict` SpecError refer to (ron writes fixed-size arrays as tuples,
+/// which the loader does not read back, so it is for reading, not for
+/// `from_spec`). Raises SpecError.
 #[pyfunction]
 fn to_ron(py: Python<'_>, spec: &Bound<'_, PyAny>) -> PyResult<String> {
     spec::spec_from_dict(spec)
@@ -762,6 +779,7 @@ fn _qpstack(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(solve_qp, m)?)?;
     m.add_function(wrap_pyfunction!(backends, m)?)?;
     m.add_function(wrap_pyfunction!(to_ron, m)?)?;
+    m.add_function(wrap_pyfunction!(spec_dict, m)?)?;
     m.add_class::<task::TaskContext>()?;
     m.add("QpstackError", py.get_type::<QpstackError>())?;
     m.add("SpecError", py.get_type::<SpecError>())?;

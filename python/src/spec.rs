@@ -55,7 +55,8 @@ pub(crate) fn spec_from_dict(obj: &Bound<'_, PyAny>) -> Result<Spec, SpecError> 
     })
 }
 
-/// The spec as RON text, which `load_spec` reads back as the same spec.
+/// The spec as RON text, where located errors point (not read back: ron
+/// writes `[f64; 3]` as a tuple, which the spec's fixed-array reader refuses).
 pub(crate) fn to_ron(spec: &Spec) -> Result<String, SpecError> {
     let config = ron::ser::PrettyConfig::default().struct_names(true);
     ron::ser::to_string_pretty(spec, config)
