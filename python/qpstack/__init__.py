@@ -7,6 +7,8 @@
         tick = c.step(q, k * 0.002)
         q = q + tick["joint_velocities"] * 0.002
 
+A spec file or a dict (``Controller.from_dict``), tasks written in Python
+(``tasks={"name": factory}`` for a spec's ``Custom(name: "name", ...)``).
 Everything here is the compiled extension ``qpstack._qpstack``; see the type
 stubs (``__init__.pyi``) for the signatures.
 """

@@ -1,7 +1,7 @@
 """Type stubs of the qpstack package (the compiled qpstack._qpstack)."""
 
 import os
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, TypedDict, Union
+from typing import Any, Callable, Dict, List, Mapping, Optional, Protocol, Sequence, Tuple, TypedDict, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -10,6 +10,41 @@ FloatArray = npt.NDArray[np.float64]
 ArrayLike = Union[FloatArray, Sequence[float]]
 Path = Union[str, "os.PathLike[str]"]
 Overrides = Union[Mapping[str, Any], Sequence[str], None]
+SpecDict = Dict[str, Any]
+
+class TaskContext:
+    """What a Python task's callables receive, fresh for each call (do not keep it)."""
+
+    @property
+    def t(self) -> float:
+        """The tick's time (s)."""
+    @property
+    def q(self) -> FloatArray:
+        """The world's positions [q; χ…]: robot joints, then each virtual chain's; one per gradient column."""
+    @property
+    def width(self) -> int:
+        """The number of velocity columns (the gradient's width)."""
+    @property
+    def wrench(self) -> FloatArray:
+        """The tick's measured wrench [f; τ] (zero when none is given)."""
+    def pose(self, frame: str) -> FloatArray:
+        """World pose (4×4) of ``frame``, one of the task's ``frames``; KeyError otherwise."""
+    def jacobian(self, frame: str) -> FloatArray:
+        """World-aligned Jacobian (6 × width: origin linear velocity, then angular) of ``frame``."""
+
+class PythonTask(Protocol):
+    """What a factory in ``tasks=`` returns. ``frames`` (optional): frame aliases or link
+    names of the spec, resolved once (a misspelt one is a SpecError). ``value`` returns
+    float64 of shape (dim,), ``gradient`` (dim, ctx.width), ``time_derivative``
+    (optional, default zero) (dim,)."""
+
+    dim: int
+    frames: Sequence[str]
+    def value(self, ctx: TaskContext) -> FloatArray: ...
+    def gradient(self, ctx: TaskContext) -> FloatArray: ...
+
+# {name: factory}: a spec's Custom(name: NAME, params: (...)) calls factory(params as a dict).
+Tasks = Optional[Mapping[str, Callable[[Dict[str, Any]], PythonTask]]]
 
 class TaskTick(TypedDict):
     value: FloatArray
@@ -50,13 +85,21 @@ class Controller:
     """The controller of a spec, driven tick by tick."""
 
     @staticmethod
-    def from_spec(path: Path, overrides: Overrides = None) -> "Controller":
+    def from_spec(path: Path, overrides: Overrides = None, tasks: Tasks = None) -> "Controller":
         """The controller of the RON spec at ``path`` with ``overrides``
-        (``{"stages.arms.tasks.x.weight": 50.0}`` or ``["PATH=VALUE"]``). Raises SpecError."""
+        (``{"stages.arms.tasks.x.weight": 50.0}`` or ``["PATH=VALUE"]``) and Python
+        ``tasks`` for its ``Custom`` tasks. Raises SpecError (``__cause__``: what a factory raised)."""
+    @staticmethod
+    def from_dict(spec: SpecDict, tasks: Tasks = None) -> "Controller":
+        """The controller of a spec written as a dict shaped as the RON file (structs as dicts,
+        ``{"Custom": {...}}`` for a variant, ``"Dense"`` for one without fields; see
+        ``spec_dict``). Relative paths resolve against the current directory. Raises SpecError
+        (``file`` "<dict>"; a dict path in the message, or a line of ``to_ron(spec)``)."""
     def step(self, q: ArrayLike, t: float, wrench: Optional[ArrayLike] = None) -> Tick:
         """One tick at time ``t`` with the measured positions ``q`` (float64, one per joint)
-        and the measured wrench (6 floats, None: zero). Raises ValueError (shape, dtype)
-        and ControllerError (NaN, time not increasing, failed solve)."""
+        and the measured wrench (6 floats, None: zero). Raises ValueError (shape, dtype; a
+        Python task's wrong shape) and ControllerError (NaN, time not increasing, failed
+        solve, a Python task that raised: its exception is the ``__cause__``)."""
     def set_target(
         self,
         task: str,
@@ -81,12 +124,23 @@ class Controller:
     def backend(self) -> str: ...
 
 def run(
-    spec: Path,
+    spec: Union[Path, SpecDict],
     out: Optional[Path] = None,
     overrides: Overrides = None,
     solver: Optional[str] = None,
+    tasks: Tasks = None,
 ) -> Dict[str, Any]:
-    """Run the spec's scenario as ``qpstack run`` does; the summary as a dict. Releases the GIL."""
+    """Run the spec's scenario (a file, or a dict without ``overrides``) as ``qpstack run``
+    does; the summary as a dict. The loop runs without the GIL. Ctrl-C stops it at the end
+    of a tick, writes what ran (``"complete": false``) and raises KeyboardInterrupt with the
+    partial summary as ``.summary``; a Python task that raises or returns a wrong shape stops
+    it the same way (ControllerError / ValueError, ``.summary``, ``__cause__``)."""
+
+def spec_dict(path: Path, overrides: Overrides = None) -> SpecDict:
+    """The spec file as the dict ``Controller.from_dict`` and ``run`` take. Raises SpecError."""
+
+def to_ron(spec: SpecDict) -> str:
+    """The dict spec as RON text, where a ``from_dict`` SpecError's line and column point."""
 
 def kinematics(
     robot: Optional[str] = None,
