@@ -75,6 +75,7 @@ pub(crate) fn loaded_from_dict(
         spec,
         path: base.join(DICT),
         source,
+        overrides: Vec::new(),
     })
 }
 

@@ -484,6 +484,7 @@ fn a_bare_word_given_by_set_is_refused_with_the_quoted_form() {
         !out.success && err.contains("`abc` is not a value") && err.contains("\"abc\""),
         "{err}"
     );
+}
 
 #[test]
 fn bad_acceleration_limits_are_located_with_a_fix() {

@@ -330,7 +330,11 @@ impl Stage {
                 self.columns.len()
             )));
         }
-        if let Some((j, a)) = max.iter().enumerate().find(|(_, a)| a.is_nan() || **a < 0.0) {
+        if let Some((j, a)) = max
+            .iter()
+            .enumerate()
+            .find(|(_, a)| a.is_nan() || **a < 0.0)
+        {
             return Err(fail(format!(
                 "the acceleration limit of variable {j} (in the stage's order) must be a number ≥ 0, got {a}"
             )));
