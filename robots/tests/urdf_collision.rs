@@ -6,22 +6,7 @@ use nalgebra::Vector3;
 use qpstack_core::collision::Shape;
 use qpstack_robots::{parse_urdf, parse_urdf_collision, UrdfOptions};
 
-const URDF: &str = r#"<?xml version="1.0"?>
-<robot name="two_links">
-  <link name="base">
-    <collision><origin xyz="0 0 0.05" rpy="0 0 0"/><geometry><box size="0.4 0.2 0.1"/></geometry></collision>
-  </link>
-  <link name="arm">
-    <collision><origin xyz="0.25 0 0" rpy="0 1.5707963267948966 0"/>
-      <geometry><cylinder radius="0.04" length="0.5"/></geometry></collision>
-    <collision><origin xyz="0.5 0 0"/><geometry><sphere radius="0.06"/></geometry></collision>
-    <collision><geometry><mesh filename="package://two_links/arm.stl"/></geometry></collision>
-  </link>
-  <joint name="j" type="revolute">
-    <parent link="base"/><child link="arm"/><origin xyz="0 0 0.3"/><axis xyz="0 0 1"/>
-    <limit lower="-1" upper="1" velocity="2" effort="1"/>
-  </joint>
-</robot>"#;
+const URDF: &str = include_str!("fixtures/two_links_collision.urdf");
 
 #[test]
 fn spheres_cylinders_and_boxes_are_read_at_their_origins_and_meshes_skipped() {

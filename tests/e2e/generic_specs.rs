@@ -387,8 +387,18 @@ fn smallest_body_distance(out: &RunOutput, loaded: &qpstack_specs::load::LoadedS
     let bodies = qpstack_robots::pr2_collision_bodies(&tree).unwrap();
     let damper = qpstack_tasks::Damper::new(0.05, 0.25, 0.5).unwrap();
     let task = qpstack_tasks::SelfCollision::new(&tree, bodies, damper).unwrap();
-    let names = tree.variable_names();
-    let columns: Vec<Vec<f64>> = names
+    smallest_along_run(out, &tree, |world| task.proximities(world))
+}
+
+/// The smallest of the `proximities` distances at every recorded tick of
+/// `out`, the world rebuilt from the recorded `q/` of `tree`'s variables.
+fn smallest_along_run(
+    out: &RunOutput,
+    tree: &Arc<qpstack_core::KinematicTree>,
+    proximities: impl Fn(&qpstack_core::World) -> Vec<qpstack_core::collision::Proximity>,
+) -> f64 {
+    let columns: Vec<Vec<f64>> = tree
+        .variable_names()
         .iter()
         .map(|j| out.series.column(&format!("q/{j}")).unwrap())
         .collect();
@@ -398,7 +408,7 @@ fn smallest_body_distance(out: &RunOutput, loaded: &qpstack_specs::load::LoadedS
             let world =
                 qpstack_core::World::new(KinematicState::new(tree.clone(), &q).unwrap(), vec![])
                     .unwrap();
-            task.proximities(&world)
+            proximities(&world)
                 .iter()
                 .map(|p| p.distance)
                 .fold(f64::INFINITY, f64::min)
@@ -457,22 +467,7 @@ fn smallest_box_distance(out: &RunOutput) -> f64 {
     .unwrap();
     let damper = qpstack_tasks::Damper::new(0.05, 0.2, 0.5).unwrap();
     let task = qpstack_tasks::Collision::new(&tree, bodies, vec![shelf], damper).unwrap();
-    let columns: Vec<Vec<f64>> = UR5E_JOINTS
-        .iter()
-        .map(|j| out.series.column(&format!("q/{j}")).unwrap())
-        .collect();
-    (0..out.series.rows.len())
-        .map(|k| {
-            let q: Vec<f64> = columns.iter().map(|c| c[k]).collect();
-            let world =
-                qpstack_core::World::new(KinematicState::new(tree.clone(), &q).unwrap(), vec![])
-                    .unwrap();
-            task.proximities(&world)
-                .iter()
-                .map(|p| p.distance)
-                .fold(f64::INFINITY, f64::min)
-        })
-        .fold(f64::INFINITY, f64::min)
+    smallest_along_run(out, &tree, |world| task.proximities(world))
 }
 
 /// The largest change of one joint's recorded command between two ticks
@@ -593,27 +588,18 @@ fn every_run_reports_its_largest_command_change() {
 
 /// A one-joint robot whose URDF has a box, a cylinder, a sphere and a mesh
 /// as `<collision>` elements.
-const COLLIDING_URDF: &str = r#"<?xml version="1.0"?>
-<robot name="two_links">
-  <link name="base">
-    <collision><origin xyz="0 0 0.05"/><geometry><box size="0.4 0.2 0.1"/></geometry></collision>
-  </link>
-  <link name="arm">
-    <collision><origin xyz="0.25 0 0" rpy="0 1.5707963267948966 0"/>
-      <geometry><cylinder radius="0.04" length="0.5"/></geometry></collision>
-    <collision><origin xyz="0.5 0 0"/><geometry><sphere radius="0.06"/></geometry></collision>
-    <collision><geometry><mesh filename="package://two_links/arm.stl"/></geometry></collision>
-  </link>
-  <joint name="j" type="revolute">
-    <parent link="base"/><child link="arm"/><origin xyz="0 0 0.3"/><axis xyz="0 0 1"/>
-    <limit lower="-1" upper="1" velocity="2" effort="1"/>
-  </joint>
-</robot>"#;
+fn colliding_urdf() -> String {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../robots/tests/fixtures/two_links_collision.urdf"
+    );
+    std::fs::read_to_string(path).unwrap()
+}
 
 /// The spec of that robot with `from_urdf` bodies (and `bodies`), a world
 /// sphere above the arm's tip, one tick of a `Collision` task.
 fn from_urdf_spec(dir: &std::path::Path, bodies: &str) -> std::path::PathBuf {
-    std::fs::write(dir.join("two_links.urdf"), COLLIDING_URDF).unwrap();
+    std::fs::write(dir.join("two_links.urdf"), colliding_urdf()).unwrap();
     let spec = format!(
         r#"Spec(name: "from_urdf", robot: (urdf: "two_links.urdf"), groups: {{"arm": ["j"]}},
   collision: (from_urdf: true, bodies: [{bodies}],
