@@ -309,7 +309,8 @@ impl Default for Scaled {
 /// The power of two nearest `1/√norm` (1 for a zero or non-finite norm),
 /// within `2^±RUIZ_STEP`.
 fn ruiz_factor(norm: f64) -> f64 {
-    if norm == 0.0 || !norm.is_finite() {
+    // round(−½·log2 norm) is 0 exactly on (½, 2): the common case, no log.
+    if (norm > 0.5 && norm < 2.0) || norm == 0.0 || !norm.is_finite() {
         return 1.0;
     }
     let k = (-0.5 * norm.log2()).round();
@@ -322,7 +323,9 @@ impl Scaled {
     /// Equilibrates `qp` into these buffers (allocating only when its size
     /// changes): passes of Ruiz scaling of `[P Aᵀ; A 0]` until every row and
     /// column has an ∞-norm within a factor 2 of 1 (or `RUIZ_PASSES`). The
-    /// factors are powers of two, so the scaled data are exact.
+    /// factors are powers of two, so the scaled data are exact. (Starting
+    /// from the last tick's factors saves passes, but drifts to equilibria
+    /// on which the squeeze spec's answers miss the optimality check.)
     fn equilibrate(&mut self, qp: &QpProblem) {
         let (n, m) = (qp.n(), qp.m());
         if self.p.shape() != (n, n) {
@@ -349,13 +352,17 @@ impl Scaled {
         self.d.fill(1.0);
         self.e.fill(1.0);
         for _ in 0..RUIZ_PASSES {
+            // Columns' and rows' ∞-norms in one sweep down the columns.
+            self.step_e.fill(0.0);
             for j in 0..n {
-                let norm = self.p.column(j).amax().max(self.a.column(j).amax());
+                let mut norm = self.p.column(j).amax();
+                for (r, v) in self.a.column(j).iter().enumerate() {
+                    norm = norm.max(v.abs());
+                    self.step_e[r] = self.step_e[r].max(v.abs());
+                }
                 self.step_d[j] = ruiz_factor(norm);
             }
-            for r in 0..m {
-                self.step_e[r] = ruiz_factor(self.a.row(r).amax());
-            }
+            self.step_e.apply(|v| *v = ruiz_factor(*v));
             if self
                 .step_d
                 .iter()
