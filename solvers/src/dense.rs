@@ -288,6 +288,9 @@ struct Scaled {
     /// One pass's factors (`n`, `m`).
     step_d: DVector<f64>,
     step_e: DVector<f64>,
+    /// One pass's column and row ∞-norms (`n`, `m`).
+    norm_d: DVector<f64>,
+    norm_e: DVector<f64>,
 }
 
 impl Default for Scaled {
@@ -302,6 +305,8 @@ impl Default for Scaled {
             e: DVector::zeros(0),
             step_d: DVector::zeros(0),
             step_e: DVector::zeros(0),
+            norm_d: DVector::zeros(0),
+            norm_e: DVector::zeros(0),
         }
     }
 }
@@ -338,31 +343,62 @@ impl Scaled {
             (&mut self.q, n),
             (&mut self.d, n),
             (&mut self.step_d, n),
+            (&mut self.norm_d, n),
             (&mut self.l, m),
             (&mut self.u, m),
             (&mut self.e, m),
             (&mut self.step_e, m),
+            (&mut self.norm_e, m),
         ] {
             if v.len() != len {
                 *v = DVector::zeros(len);
             }
         }
-        self.p.copy_from(qp.p());
-        self.a.copy_from(qp.a());
         self.d.fill(1.0);
         self.e.fill(1.0);
-        for _ in 0..RUIZ_PASSES {
-            // Columns' and rows' ∞-norms in one sweep down the columns.
-            self.step_e.fill(0.0);
+        // The copy is the first pass's scaling (by 1); each sweep scales by
+        // the last pass's factors and measures the result's norms at once.
+        self.step_d.fill(1.0);
+        self.step_e.fill(1.0);
+        let mut copy = true;
+        for pass in 0..=RUIZ_PASSES {
+            self.norm_e.fill(0.0);
             for j in 0..n {
-                let mut norm = self.p.column(j).amax();
-                for (r, v) in self.a.column(j).iter().enumerate() {
+                let mut norm: f64 = 0.0;
+                let dj = self.step_d[j];
+                for i in 0..n {
+                    let v = &mut self.p[(i, j)];
+                    *v = if copy {
+                        qp.p()[(i, j)]
+                    } else {
+                        *v * (self.step_d[i] * dj)
+                    };
                     norm = norm.max(v.abs());
-                    self.step_e[r] = self.step_e[r].max(v.abs());
                 }
-                self.step_d[j] = ruiz_factor(norm);
+                for r in 0..m {
+                    let v = &mut self.a[(r, j)];
+                    *v = if copy {
+                        qp.a()[(r, j)]
+                    } else {
+                        *v * (self.step_e[r] * dj)
+                    };
+                    norm = norm.max(v.abs());
+                    self.norm_e[r] = self.norm_e[r].max(v.abs());
+                }
+                self.norm_d[j] = norm;
             }
-            self.step_e.apply(|v| *v = ruiz_factor(*v));
+            copy = false;
+            self.d.component_mul_assign(&self.step_d);
+            self.e.component_mul_assign(&self.step_e);
+            if pass == RUIZ_PASSES {
+                break;
+            }
+            for (f, &norm) in self.step_d.iter_mut().zip(self.norm_d.iter()) {
+                *f = ruiz_factor(norm);
+            }
+            for (f, &norm) in self.step_e.iter_mut().zip(self.norm_e.iter()) {
+                *f = ruiz_factor(norm);
+            }
             if self
                 .step_d
                 .iter()
@@ -371,16 +407,6 @@ impl Scaled {
             {
                 break;
             }
-            for j in 0..n {
-                for i in 0..n {
-                    self.p[(i, j)] *= self.step_d[i] * self.step_d[j];
-                }
-                for r in 0..m {
-                    self.a[(r, j)] *= self.step_e[r] * self.step_d[j];
-                }
-            }
-            self.d.component_mul_assign(&self.step_d);
-            self.e.component_mul_assign(&self.step_e);
         }
         self.q.copy_from(qp.q());
         self.q.component_mul_assign(&self.d);
