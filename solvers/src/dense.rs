@@ -288,7 +288,9 @@ struct Scaled {
     /// One pass's factors (`n`, `m`).
     step_d: DVector<f64>,
     step_e: DVector<f64>,
-    /// One pass's column and row ∞-norms (`n`, `m`).
+    /// One pass's column and row ∞-norms (`n`, `m`); once equilibrated,
+    /// those of `[P̃; Ã]`'s columns and `Ã`'s rows (the last pass measures
+    /// the data as left).
     norm_d: DVector<f64>,
     norm_e: DVector<f64>,
 }
@@ -1311,7 +1313,7 @@ fn kkt_error(
     if let Some((c, mu)) = active
         .iter()
         .zip(multipliers)
-        .find(|(c, &mu)| !c.equality && !at_most(-mu * a.row(c.row).amax(), tol * size))
+        .find(|(c, &mu)| !c.equality && !at_most(-mu * data.norm_e[c.row], tol * size))
     {
         return Some(format!(
             "the multiplier of row {} is {mu:.1e}, of the wrong sign",
@@ -1321,7 +1323,7 @@ fn kkt_error(
     a.mul_to(x, ax);
     let x_max = x.amax();
     // A row's terms: its own size times x's, or its bound.
-    let scale = |r: usize, bound: f64| (a.row(r).amax() * x_max).max(bound.abs());
+    let scale = |r: usize, bound: f64| (data.norm_e[r] * x_max).max(bound.abs());
     for r in 0..a.nrows() {
         for (excess, bound) in [(l[r] - ax[r], l[r]), (ax[r] - u[r], u[r])] {
             if bound.is_finite() && !at_most(excess, PRIMAL_TOLERANCE * scale(r, bound)) {
