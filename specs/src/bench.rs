@@ -154,11 +154,14 @@ pub fn bench(
             build_us.push(b);
             solve_us.push(s);
             iters.push(it);
-            // Accuracy on the same states and QPs, outside the timing.
+            // Accuracy on the same states and QPs, outside the timing (the
+            // dense controller is its own reference: no shadow to run, so
+            // that a dense bench runs one controller tick per tick).
             let h = scenario.wrench.at(t);
-            if shadow
-                .step_into(q.as_slice(), t, Some(&h), &mut shadow_tick)
-                .is_ok()
+            if backend != Backend::Dense
+                && shadow
+                    .step_into(q.as_slice(), t, Some(&h), &mut shadow_tick)
+                    .is_ok()
             {
                 let d = (&tick.stack.velocities - &shadow_tick.stack.velocities).amax();
                 max_command = max_command.max(d);
