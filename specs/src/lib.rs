@@ -6,7 +6,8 @@
 //! resolved by [`resolve`] and built onto core and tasks by [`build`]
 //! (custom tasks from [`registry`], CSV tables by [`table`]); the
 //! [`controller`] a robot program drives; the kinematics report
-//! ([`kinematics_report`]) and QP problem files ([`problem_file`]).
+//! ([`kinematics_report`]) and QP problem files ([`problem_file`]); specs for synthetic serial
+//! chains ([`synthetic`]).
 //!
 //! With the default feature `cli`: the simulated scenario ([`scenario`],
 //! [`runner`], [`record`], [`summary`], [`output`], [`metrics`], [`plots`],
@@ -46,4 +47,5 @@ pub mod scenario;
 pub mod spec;
 #[cfg(feature = "cli")]
 pub mod summary;
+pub mod synthetic;
 pub mod table;
