@@ -41,10 +41,8 @@ fn the_kinematics_update_and_a_gripper_jacobian_allocate_nothing() {
     assert!(jac.amax() > 0.0);
 }
 
-/// The shipped specs, by file name. Not yet `pr2_arms_squeeze`: its level
-/// with the eliminated tracking rows and the held collision rows still
-/// makes 3 short-lived allocations per tick (3.6 kB at most at once).
-const SHIPPED: [&str; 9] = [
+/// The shipped specs, by file name.
+const SHIPPED: [&str; 10] = [
     "pr2_vkc",
     "pr2_master_slave",
     "pr2_master_slave_sequential",
@@ -54,6 +52,9 @@ const SHIPPED: [&str; 9] = [
     "ur5e_waypoints",
     "ur5e_circle",
     "ur5e_box",
+    // Its 14-variable levels made nalgebra hand `H N` and the collision
+    // rows' `G N` to matrixmultiply, which allocates packing buffers.
+    "pr2_arms_squeeze",
 ];
 
 /// The allocations of each steady-state tick (ticks 10..60 of the closed

@@ -206,7 +206,7 @@ impl StageQp {
                     if hb.shape() != (n, k) {
                         *hb = DMatrix::zeros(n, k);
                     }
-                    self.hessian.mul_to(basis, hb);
+                    mul_into(&self.hessian, basis, hb);
                     p.view_mut((0, 0), (k, k)).gemm_tr(1.0, basis, &*hb, 0.0);
                     ensure_len(grad, n);
                     self.hessian.mul_to(offset, grad);
@@ -242,7 +242,7 @@ impl StageQp {
                         rs.gn = DMatrix::zeros(dim, k);
                     }
                     ensure_len(&mut rs.gx, dim);
-                    c.gradient.mul_to(basis, &mut rs.gn);
+                    mul_into(&c.gradient, basis, &mut rs.gn);
                     c.gradient.mul_to(offset, &mut rs.gx);
                     (&rs.gn, Some(&rs.gx))
                 } else {
@@ -275,6 +275,17 @@ impl StageQp {
                 }
             }
         })
+    }
+}
+
+/// `out = a b`, column by column (`gemv`), allocating nothing: nalgebra's
+/// `mul_to` of two dynamic matrices hands every product whose dimensions
+/// all exceed 5 to matrixmultiply, which allocates packing buffers at each
+/// call; below that it does these same `gemv`s, so small products keep
+/// their bits.
+fn mul_into(a: &DMatrix<f64>, b: &DMatrix<f64>, out: &mut DMatrix<f64>) {
+    for (j, mut column) in out.column_iter_mut().enumerate() {
+        column.gemv(1.0, a, &b.column(j), 0.0);
     }
 }
 
