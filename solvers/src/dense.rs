@@ -288,6 +288,9 @@ struct Scaled {
     /// One pass's factors (`n`, `m`).
     step_d: DVector<f64>,
     step_e: DVector<f64>,
+    /// The previous pass's factors (`n`, `m`), to see a pass undo it.
+    last_d: DVector<f64>,
+    last_e: DVector<f64>,
 }
 
 impl Default for Scaled {
@@ -302,6 +305,8 @@ impl Default for Scaled {
             e: DVector::zeros(0),
             step_d: DVector::zeros(0),
             step_e: DVector::zeros(0),
+            last_d: DVector::zeros(0),
+            last_e: DVector::zeros(0),
         }
     }
 }
@@ -335,10 +340,12 @@ impl Scaled {
             (&mut self.q, n),
             (&mut self.d, n),
             (&mut self.step_d, n),
+            (&mut self.last_d, n),
             (&mut self.l, m),
             (&mut self.u, m),
             (&mut self.e, m),
             (&mut self.step_e, m),
+            (&mut self.last_e, m),
         ] {
             if v.len() != len {
                 *v = DVector::zeros(len);
@@ -348,7 +355,7 @@ impl Scaled {
         self.a.copy_from(qp.a());
         self.d.fill(1.0);
         self.e.fill(1.0);
-        for _ in 0..RUIZ_PASSES {
+        for pass in 0..RUIZ_PASSES {
             for j in 0..n {
                 let norm = self.p.column(j).amax().max(self.a.column(j).amax());
                 self.step_d[j] = ruiz_factor(norm);
@@ -364,6 +371,18 @@ impl Scaled {
             {
                 break;
             }
+            // A pass that undoes the last one (powers of two: exactly)
+            // returns to the state before it, and from there the passes
+            // alternate between two states: the one the last pass reaches
+            // is known by parity, so the passes left are skipped, with the
+            // same result to the bit.
+            let undoes = pass > 0
+                && (self.step_d.iter().zip(self.last_d.iter()))
+                    .chain(self.step_e.iter().zip(self.last_e.iter()))
+                    .all(|(s, l)| s * l == 1.0);
+            if undoes && (RUIZ_PASSES - pass) % 2 == 0 {
+                break;
+            }
             for j in 0..n {
                 for i in 0..n {
                     self.p[(i, j)] *= self.step_d[i] * self.step_d[j];
@@ -374,6 +393,11 @@ impl Scaled {
             }
             self.d.component_mul_assign(&self.step_d);
             self.e.component_mul_assign(&self.step_e);
+            if undoes {
+                break;
+            }
+            self.last_d.copy_from(&self.step_d);
+            self.last_e.copy_from(&self.step_e);
         }
         self.q.copy_from(qp.q());
         self.q.component_mul_assign(&self.d);
