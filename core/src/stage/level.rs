@@ -278,14 +278,27 @@ impl StageQp {
     }
 }
 
-/// `out = a b`, column by column (`gemv`), allocating nothing: nalgebra's
-/// `mul_to` of two dynamic matrices hands every product whose dimensions
-/// all exceed 5 to matrixmultiply, which allocates packing buffers at each
-/// call; below that it does these same `gemv`s, so small products keep
-/// their bits.
+/// `out = a b` for the `n × n` Hessian or a task's gradient `a` and the
+/// null-space basis `b`, allocating nothing and skipping `a`'s zeros: the
+/// joint limits' gradient is an identity and a regularisation's Hessian
+/// diagonal, so their products cost `O(n k)`, not `O(n² k)`. The sums run
+/// in the order of nalgebra's `gemv` (`out[:, j] += a[:, l] b[l, j]`, `l`
+/// rising), and a skipped term adds an exact zero, so the values are those
+/// of the column-wise `gemv`s nalgebra does for small products. (nalgebra's
+/// `mul_to` hands products with every dimension above 5 to matrixmultiply,
+/// which allocates packing buffers at each call.)
 fn mul_into(a: &DMatrix<f64>, b: &DMatrix<f64>, out: &mut DMatrix<f64>) {
-    for (j, mut column) in out.column_iter_mut().enumerate() {
-        column.gemv(1.0, a, &b.column(j), 0.0);
+    out.fill(0.0);
+    let k = b.ncols();
+    for (l, column) in a.column_iter().enumerate() {
+        for (i, &a_il) in column.iter().enumerate() {
+            if a_il == 0.0 {
+                continue;
+            }
+            for j in 0..k {
+                out[(i, j)] += a_il * b[(l, j)];
+            }
+        }
     }
 }
 
