@@ -356,12 +356,21 @@ impl Scaled {
         self.d.fill(1.0);
         self.e.fill(1.0);
         for pass in 0..RUIZ_PASSES {
+            // The ∞-norms by sweeps down the columns (contiguous, column-major;
+            // a maximum does not depend on the order), the rows' into `step_e`.
+            let (ps, as_) = (self.p.as_slice(), self.a.as_slice());
+            self.step_e.fill(0.0);
             for j in 0..n {
-                let norm = self.p.column(j).amax().max(self.a.column(j).amax());
+                let amax = |c: &[f64]| c.iter().fold(0.0f64, |w, v| w.max(v.abs()));
+                let column = &as_[j * m..(j + 1) * m];
+                let norm = amax(&ps[j * n..(j + 1) * n]).max(amax(column));
                 self.step_d[j] = ruiz_factor(norm);
+                for (w, v) in self.step_e.iter_mut().zip(column) {
+                    *w = w.max(v.abs());
+                }
             }
-            for r in 0..m {
-                self.step_e[r] = ruiz_factor(self.a.row(r).amax());
+            for f in self.step_e.iter_mut() {
+                *f = ruiz_factor(*f);
             }
             if self
                 .step_d
@@ -383,12 +392,13 @@ impl Scaled {
             if undoes && (RUIZ_PASSES - pass) % 2 == 0 {
                 break;
             }
-            for j in 0..n {
-                for i in 0..n {
-                    self.p[(i, j)] *= self.step_d[i] * self.step_d[j];
+            let (ps, as_) = (self.p.as_mut_slice(), self.a.as_mut_slice());
+            for (j, &dj) in self.step_d.iter().enumerate() {
+                for (v, &di) in ps[j * n..(j + 1) * n].iter_mut().zip(self.step_d.iter()) {
+                    *v *= di * dj;
                 }
-                for r in 0..m {
-                    self.a[(r, j)] *= self.step_e[r] * self.step_d[j];
+                for (v, &er) in as_[j * m..(j + 1) * m].iter_mut().zip(self.step_e.iter()) {
+                    *v *= er * dj;
                 }
             }
             self.d.component_mul_assign(&self.step_d);
