@@ -288,6 +288,9 @@ struct Scaled {
     /// One pass's factors (`n`, `m`).
     step_d: DVector<f64>,
     step_e: DVector<f64>,
+    /// The previous pass's factors (`n`, `m`), to see a pass undo it.
+    last_d: DVector<f64>,
+    last_e: DVector<f64>,
     /// One pass's column and row ∞-norms (`n`, `m`); once equilibrated,
     /// those of `[P̃; Ã]`'s columns and `Ã`'s rows (the last pass measures
     /// the data as left).
@@ -307,6 +310,8 @@ impl Default for Scaled {
             e: DVector::zeros(0),
             step_d: DVector::zeros(0),
             step_e: DVector::zeros(0),
+            last_d: DVector::zeros(0),
+            last_e: DVector::zeros(0),
             norm_d: DVector::zeros(0),
             norm_e: DVector::zeros(0),
         }
@@ -346,11 +351,13 @@ impl Scaled {
             (&mut self.d, n),
             (&mut self.step_d, n),
             (&mut self.norm_d, n),
+            (&mut self.last_d, n),
             (&mut self.l, m),
             (&mut self.u, m),
             (&mut self.e, m),
             (&mut self.step_e, m),
             (&mut self.norm_e, m),
+            (&mut self.last_e, m),
         ] {
             if v.len() != len {
                 *v = DVector::zeros(len);
@@ -362,7 +369,7 @@ impl Scaled {
         // the last pass's factors and measures the result's norms at once.
         self.step_d.fill(1.0);
         self.step_e.fill(1.0);
-        let mut copy = true;
+        let (mut copy, mut last_sweep) = (true, false);
         for pass in 0..=RUIZ_PASSES {
             self.norm_e.fill(0.0);
             for j in 0..n {
@@ -392,9 +399,11 @@ impl Scaled {
             copy = false;
             self.d.component_mul_assign(&self.step_d);
             self.e.component_mul_assign(&self.step_e);
-            if pass == RUIZ_PASSES {
+            if pass == RUIZ_PASSES || last_sweep {
                 break;
             }
+            self.last_d.copy_from(&self.step_d);
+            self.last_e.copy_from(&self.step_e);
             for (f, &norm) in self.step_d.iter_mut().zip(self.norm_d.iter()) {
                 *f = ruiz_factor(norm);
             }
@@ -409,6 +418,20 @@ impl Scaled {
             {
                 break;
             }
+            // A pass that undoes the last one (powers of two: exactly)
+            // returns to the state before it, and from there the passes
+            // alternate between two states: the one the last pass reaches is
+            // known by parity, so the passes left are skipped, with the same
+            // result to the bit (on a serial chain one column's factor flips
+            // between ½ and 2, and every solve ran all the passes).
+            let undoes = pass > 0
+                && (self.step_d.iter().zip(self.last_d.iter()))
+                    .chain(self.step_e.iter().zip(self.last_e.iter()))
+                    .all(|(s, l)| s * l == 1.0);
+            if undoes && (RUIZ_PASSES - pass) % 2 == 0 {
+                break;
+            }
+            last_sweep = undoes;
         }
         self.q.copy_from(qp.q());
         self.q.component_mul_assign(&self.d);

@@ -206,7 +206,7 @@ impl StageQp {
                     if hb.shape() != (n, k) {
                         *hb = DMatrix::zeros(n, k);
                     }
-                    self.hessian.mul_to(basis, hb);
+                    mul_into(&self.hessian, basis, hb);
                     p.view_mut((0, 0), (k, k)).gemm_tr(1.0, basis, &*hb, 0.0);
                     ensure_len(grad, n);
                     self.hessian.mul_to(offset, grad);
@@ -242,7 +242,7 @@ impl StageQp {
                         rs.gn = DMatrix::zeros(dim, k);
                     }
                     ensure_len(&mut rs.gx, dim);
-                    c.gradient.mul_to(basis, &mut rs.gn);
+                    mul_into(&c.gradient, basis, &mut rs.gn);
                     c.gradient.mul_to(offset, &mut rs.gx);
                     (&rs.gn, Some(&rs.gx))
                 } else {
@@ -275,6 +275,30 @@ impl StageQp {
                 }
             }
         })
+    }
+}
+
+/// `out = a b` for the `n × n` Hessian or a task's gradient `a` and the
+/// null-space basis `b`, allocating nothing and skipping `a`'s zeros: the
+/// joint limits' gradient is an identity and a regularisation's Hessian
+/// diagonal, so their products cost `O(n k)`, not `O(n² k)`. The sums run
+/// in the order of nalgebra's `gemv` (`out[:, j] += a[:, l] b[l, j]`, `l`
+/// rising), and a skipped term adds an exact zero, so the values are those
+/// of the column-wise `gemv`s nalgebra does for small products. (nalgebra's
+/// `mul_to` hands products with every dimension above 5 to matrixmultiply,
+/// which allocates packing buffers at each call.)
+fn mul_into(a: &DMatrix<f64>, b: &DMatrix<f64>, out: &mut DMatrix<f64>) {
+    out.fill(0.0);
+    let k = b.ncols();
+    for (l, column) in a.column_iter().enumerate() {
+        for (i, &a_il) in column.iter().enumerate() {
+            if a_il == 0.0 {
+                continue;
+            }
+            for j in 0..k {
+                out[(i, j)] += a_il * b[(l, j)];
+            }
+        }
     }
 }
 
