@@ -140,7 +140,8 @@ def spec_dict(path: Path, overrides: Overrides = None) -> SpecDict:
     """The spec file as the dict ``Controller.from_dict`` and ``run`` take. Raises SpecError."""
 
 def to_ron(spec: SpecDict) -> str:
-    """The dict spec as RON text, where a ``from_dict`` SpecError's line and column point."""
+    """The dict spec as RON text, where a ``from_dict`` SpecError's line and column
+    point; written to a file, it loads again with ``Controller.from_spec``."""
 
 def kinematics(
     robot: Optional[str] = None,

@@ -668,9 +668,8 @@ fn spec_dict<'py>(
 }
 
 /// The spec dict as RON text: the text the line and column of a
-/// `from_dict` SpecError refer to (ron writes fixed-size arrays as tuples,
-/// which the loader does not read back, so it is for reading, not for
-/// `from_spec`). Raises SpecError.
+/// `from_dict` SpecError refer to, and a spec file `from_spec` loads again.
+/// Raises SpecError.
 #[pyfunction]
 fn to_ron(py: Python<'_>, spec: &Bound<'_, PyAny>) -> PyResult<String> {
     spec::spec_from_dict(spec)

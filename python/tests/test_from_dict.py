@@ -112,3 +112,11 @@ def test_dict_errors():
         qpstack.run(UR5E_CIRCLE, overrides={"scenario.duration": 1})
     with pytest.raises(TypeError):
         qpstack.Controller.from_dict(str(SPECS / "ur5e_circle.ron"))
+
+
+def test_to_ron_writes_a_spec_file_that_loads_to_the_same_controller(tmp_path):
+    path = tmp_path / "ur5e_circle.ron"
+    path.write_text(qpstack.to_ron(UR5E_CIRCLE))
+    a = qpstack.Controller.from_spec(path)
+    b = qpstack.Controller.from_spec(SPECS / "ur5e_circle.ron")
+    assert _worst(a, b) <= 1e-12

@@ -280,7 +280,7 @@ pub enum PartSpec {
 /// Three numbers, written `[x, y, z]`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(transparent)]
-pub struct Xyz(#[serde(deserialize_with = "fixed::deserialize")] pub [f64; 3]);
+pub struct Xyz(#[serde(with = "fixed")] pub [f64; 3]);
 
 /// What a tracked frame follows: a pose moving with a constant velocity
 /// (the default: the frame's initial pose, at rest), or one of
@@ -296,7 +296,7 @@ pub struct TargetSpec {
     #[serde(default)]
     pub rpy: Option<Xyz>,
     /// Constant velocity `[v; ω]` in the reference frame (default 0).
-    #[serde(default = "zeros6", deserialize_with = "fixed::deserialize")]
+    #[serde(default = "zeros6", with = "fixed")]
     pub velocity: [f64; 6],
     /// Timed waypoints, visited in order.
     #[serde(default)]
@@ -377,7 +377,7 @@ pub enum TaskKind {
         /// The frame (`VirtualTip` for (7), `Carried` for (5), (6)).
         frame: FrameSpec,
         /// `diag(D)`.
-        #[serde(deserialize_with = "fixed::deserialize")]
+        #[serde(with = "fixed")]
         damping: [f64; 6],
     },
     /// (2) on the grasp.
@@ -396,7 +396,7 @@ pub enum TaskKind {
         /// The frame kept out (the base).
         frame: String,
         /// Obstacle position in the world.
-        #[serde(deserialize_with = "fixed::deserialize")]
+        #[serde(with = "fixed")]
         position: [f64; 3],
         /// Keep-out radius.
         radius: f64,
@@ -533,13 +533,13 @@ pub enum WrenchSpec {
     /// `a_i sin(2π t / T_i + φ_i)` per axis (a period of 0 leaves the axis at 0).
     Sinusoid {
         /// Amplitudes (N, N·m).
-        #[serde(deserialize_with = "fixed::deserialize")]
+        #[serde(with = "fixed")]
         amplitude: [f64; 6],
         /// Periods (s).
-        #[serde(deserialize_with = "fixed::deserialize")]
+        #[serde(with = "fixed")]
         period: [f64; 6],
         /// Phases (rad, default 0).
-        #[serde(default = "zeros6", deserialize_with = "fixed::deserialize")]
+        #[serde(default = "zeros6", with = "fixed")]
         phase: [f64; 6],
     },
     /// `value` from time `at` on.
@@ -547,7 +547,7 @@ pub enum WrenchSpec {
         /// Start time.
         at: f64,
         /// The wrench.
-        #[serde(deserialize_with = "fixed::deserialize")]
+        #[serde(with = "fixed")]
         value: [f64; 6],
     },
     /// From 0 at `start` linearly to `value` at `end`, then held.
@@ -557,7 +557,7 @@ pub enum WrenchSpec {
         /// End time.
         end: f64,
         /// The final wrench.
-        #[serde(deserialize_with = "fixed::deserialize")]
+        #[serde(with = "fixed")]
         value: [f64; 6],
     },
     /// Measured wrenches: CSV with header `t,fx,fy,fz,tx,ty,tz` (relative to
@@ -613,8 +613,14 @@ pub mod unique {
 
 /// Reads `[a, b, …]` (a RON list) into a fixed-size array, with a clear
 /// error for the wrong count.
+/// `[f64; N]` read and written as a list `[..]` (serde's own form is a
+/// tuple, which RON writes as `(..)`), so a spec written back loads again.
 mod fixed {
-    use serde::{de::Error, Deserialize, Deserializer};
+    use serde::{de::Error, Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer, const N: usize>(v: &[f64; N], s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(v.iter())
+    }
 
     pub fn deserialize<'de, D: Deserializer<'de>, const N: usize>(
         d: D,
