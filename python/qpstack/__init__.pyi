@@ -48,7 +48,7 @@ Tasks = Optional[Mapping[str, Callable[[Dict[str, Any]], PythonTask]]]
 
 class TaskTick(TypedDict):
     value: FloatArray
-    score: float
+    score: Optional[float]  # None for a hard constraint
     residual: float
 
 class Tick(TypedDict):

@@ -411,6 +411,7 @@ impl Controller {
             for task in &stage.tasks {
                 let r = PyDict::new(py);
                 r.set_item("value", PyArray1::from_slice(py, task.value.as_slice()))?;
+                // None for a hard constraint, which has no score.
                 r.set_item("score", task.score)?;
                 r.set_item("residual", task.residual)?;
                 tasks.set_item(format!("{}/{}", stage.name, task.name), r)?;

@@ -51,6 +51,9 @@ def test_tick_dict_shape():
     assert set(tick["tasks"]) == set(c.task_names)
     r = tick["tasks"]["arms/closed_loop_translation"]
     assert isinstance(r["score"], float) and isinstance(r["residual"], float)
+    # The hard joint limits have no score: None, not 0.
+    hard = [n for n, t in tick["tasks"].items() if t["score"] is None]
+    assert hard and all(n.endswith("/joint_limits") for n in hard), hard
     assert r["value"].dtype == np.float64
     assert np.all(c.stop_command() == 0.0) and c.stop_command().shape == (len(c.joint_names),)
 

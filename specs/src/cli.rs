@@ -429,8 +429,14 @@ fn print_summary(out: &mut dyn Write, o: &RunOutput, dir: &std::path::Path) -> s
     for (name, c) in &s.constraints {
         writeln!(
             out,
-            "  task {name}: final value {:.4e} (desired {:.4e}), residual {:.2e} (max {:.2e}), score {:.2e}",
-            c.final_value, c.desired, c.final_residual, c.max_residual, c.final_score
+            "  task {name}: final value {:.4e} (desired {:.4e}), residual {:.2e} (max {:.2e}){}",
+            c.final_value,
+            c.desired,
+            c.final_residual,
+            c.max_residual,
+            c.final_score
+                .map(|s| format!(", score {s:.2e}"))
+                .unwrap_or_default()
         )?;
     }
     if let Some(c) = s.max_command_change {

@@ -293,10 +293,13 @@ impl Recorder {
             ));
             let desired = scalar(&stages[s].constraints()[i].desired);
             columns.push((format!("{name}/desired"), Box::new(move |_| desired)));
-            columns.push((
-                format!("{name}/score"),
-                Box::new(move |x| report(x, |r| r.score)),
-            ));
+            // A hard constraint has no score: no column, rather than zeros.
+            if stages[s].constraints()[i].rule.slack_weight().is_some() {
+                columns.push((
+                    format!("{name}/score"),
+                    Box::new(move |x| report(x, |r| r.score.unwrap_or(f64::NAN))),
+                ));
+            }
             columns.push((
                 format!("{name}/residual"),
                 Box::new(move |x| report(x, |r| r.residual)),

@@ -165,7 +165,7 @@ pub fn run(
     let mut tick_us: Vec<f32> = Vec::new();
     let mut disagreement = Accumulator::default();
     let tasks = recorder.tasks().to_vec();
-    let mut last_reports: Vec<Option<(f64, f64, f64)>> = vec![None; tasks.len()];
+    let mut last_reports: Vec<Option<(f64, Option<f64>, f64)>> = vec![None; tasks.len()];
     let mut max_residual = vec![0.0f64; tasks.len()];
     let mut positions = DVector::zeros(controller.world().width());
     // The joint command sent last tick (the robot starts at rest) and the
@@ -277,7 +277,7 @@ pub fn run(
         } else {
             desired.norm()
         };
-        let (value, score, residual) = last_reports[i].unwrap_or((f64::NAN, f64::NAN, f64::NAN));
+        let (value, score, residual) = last_reports[i].unwrap_or((f64::NAN, None, f64::NAN));
         constraints.insert(
             key,
             ConstraintEnd {

@@ -119,8 +119,9 @@ pub struct ConstraintEnd {
     pub final_value: f64,
     /// `γ_d` (a scalar, else the norm).
     pub desired: f64,
-    /// `‖w ν‖`.
-    pub final_score: f64,
+    /// `‖w ν‖` of a soft task (absent for a hard constraint).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub final_score: Option<f64>,
     /// How far `γ ⋈ γ_d` is from holding (0 when it does).
     pub final_residual: f64,
     /// The largest residual over the run.

@@ -99,7 +99,7 @@ fn a_hard_equality_with_regularisation_gives_the_minimum_norm_solution() {
         "{}",
         (&r.velocities - &expected).amax()
     );
-    assert!(r.tasks[0].active && r.tasks[0].score == 0.0);
+    assert!(r.tasks[0].active && r.tasks[0].score.is_none());
 }
 
 #[test]
@@ -131,7 +131,7 @@ fn a_soft_equality_is_the_weighted_least_squares_it_should_be() {
     let slack = &b - &g * &expected;
     let report = &r.tasks[0];
     assert!((&report.slack - &slack).amax() < 1e-8);
-    assert!((report.score - weight * slack.norm()).abs() < 1e-7);
+    assert!((report.score.unwrap() - weight * slack.norm()).abs() < 1e-7);
 }
 
 #[test]
@@ -237,7 +237,7 @@ fn a_soft_inequality_reports_its_slack_score_and_activity() {
     let h = r.task("height").unwrap();
     // Row: ż + ν ≤ −1·(z − (z − 0.1)) = −0.1 with ż = 0, so ν = −0.1.
     assert!((h.slack[0] + 0.1).abs() < 1e-7, "{}", h.slack);
-    assert!((h.score - 20.0 * 0.1).abs() < 1e-6);
+    assert!((h.score.unwrap() - 20.0 * 0.1).abs() < 1e-6);
     assert!((h.residual - 0.1).abs() < 1e-12 && h.active);
     assert!(r.velocities.amax() < 1e-8);
 }

@@ -12,19 +12,27 @@ use std::sync::Arc;
 
 use qpstack_robots::UR5E_JOINTS;
 
+/// The joint positions of `joints` at every recorded tick of `out`, from
+/// its `q/<joint>` columns.
+fn recorded_configurations(out: &RunOutput, joints: &[&str]) -> Vec<Vec<f64>> {
+    let columns: Vec<Vec<f64>> = joints
+        .iter()
+        .map(|j| out.series.column(&format!("q/{j}")).unwrap())
+        .collect();
+    (0..out.series.rows.len())
+        .map(|k| columns.iter().map(|c| c[k]).collect())
+        .collect()
+}
+
 /// The UR5e's tool pose at every tick of a run, from its recorded joint
 /// positions and the robot's own kinematics.
 fn tool_poses(out: &RunOutput) -> Vec<Pose> {
     let tree = Arc::new(qpstack_robots::ur5e().unwrap());
     let tool = tree.link("tool0").unwrap();
-    let columns: Vec<Vec<f64>> = UR5E_JOINTS
+    recorded_configurations(out, &UR5E_JOINTS)
         .iter()
-        .map(|j| out.series.column(&format!("q/{j}")).unwrap())
-        .collect();
-    (0..out.series.rows.len())
-        .map(|k| {
-            let q: Vec<f64> = columns.iter().map(|c| c[k]).collect();
-            let s = KinematicState::new(tree.clone(), &q).unwrap();
+        .map(|q| {
+            let s = KinematicState::new(tree.clone(), q).unwrap();
             s.relative_pose(tree.root(), tool)
         })
         .collect()
@@ -252,10 +260,12 @@ fn a_fixed_base_arm_s_outputs_describe_that_arm_and_nothing_else() {
     ] {
         assert!(!header.contains(&absent), "{absent}");
     }
-    // t, q/ and qd/ of 6 joints, the margin, 4 per task, the tool's target, 2 per stage, 4 tick columns.
+    // t, q/ and qd/ of 6 joints, the margin, 4 per soft task (value, desired,
+    // score, residual), 3 per hard one (no score), the tool's target, 2 per
+    // stage, 4 tick columns.
     assert_eq!(
         header.len(),
-        1 + 2 * 6 + 1 + 4 * 2 + 3 + 2 + 4,
+        1 + 2 * 6 + 1 + 4 + 3 + 3 + 2 + 4,
         "{header:?}"
     );
     let summary: serde_json::Value =
@@ -397,16 +407,11 @@ fn smallest_along_run(
     tree: &Arc<qpstack_core::KinematicTree>,
     proximities: impl Fn(&qpstack_core::World) -> Vec<qpstack_core::collision::Proximity>,
 ) -> f64 {
-    let columns: Vec<Vec<f64>> = tree
-        .variable_names()
+    recorded_configurations(out, &tree.variable_names())
         .iter()
-        .map(|j| out.series.column(&format!("q/{j}")).unwrap())
-        .collect();
-    (0..out.series.rows.len())
-        .map(|k| {
-            let q: Vec<f64> = columns.iter().map(|c| c[k]).collect();
+        .map(|q| {
             let world =
-                qpstack_core::World::new(KinematicState::new(tree.clone(), &q).unwrap(), vec![])
+                qpstack_core::World::new(KinematicState::new(tree.clone(), q).unwrap(), vec![])
                     .unwrap();
             proximities(&world)
                 .iter()

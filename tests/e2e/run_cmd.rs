@@ -104,11 +104,15 @@ fn every_shipped_spec_runs_and_writes_its_outputs() {
         let constraints = summary["constraints"].as_object().unwrap();
         assert!(!constraints.is_empty());
         for c in constraints.values() {
-            assert!(
-                c["final_value"].is_number()
-                    && c["final_score"].is_number()
-                    && c["satisfied_at_end"].is_boolean()
-            );
+            assert!(c["final_value"].is_number() && c["satisfied_at_end"].is_boolean());
+            // A soft task has a score, a hard one none (not a 0).
+            let hard = c["final_score"].is_null();
+            assert!(hard || c["final_score"].is_number(), "{c}");
+        }
+        assert!(constraints.values().any(|c| c["final_score"].is_number()));
+        if name == "pr2_vkc" {
+            // Its joint limits are hard.
+            assert!(constraints["joint_limits"]["final_score"].is_null());
         }
         for fig in [
             "tasks",

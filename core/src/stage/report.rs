@@ -17,8 +17,9 @@ pub struct TaskReport {
     pub value: DVector<f64>,
     /// The slack `ν` the solution needs (zero for a satisfied constraint).
     pub slack: DVector<f64>,
-    /// The score `‖w ν‖` (0 for a hard constraint).
-    pub score: f64,
+    /// The score `‖w ν‖` of a soft task (`None` for a hard constraint,
+    /// which has no weighed slack).
+    pub score: Option<f64>,
     /// How far `γ` is from satisfying `γ ⋈ γ_d` (0 when it does).
     pub residual: f64,
     /// Whether a row sits on its bound or needs slack.
@@ -65,7 +66,7 @@ impl TaskReport {
             level: 0,
             value: DVector::zeros(0),
             slack: DVector::zeros(0),
-            score: 0.0,
+            score: None,
             residual: 0.0,
             active: false,
         }
@@ -114,6 +115,6 @@ pub(super) fn report_into(c: &Linearised, x: &DVector<f64>, out: &mut TaskReport
     } else {
         out.value.copy_from(&c.value);
     }
-    out.score = c.weight.map_or(0.0, |w| w * out.slack.norm());
+    out.score = c.weight.map(|w| w * out.slack.norm());
     out.active = active;
 }
