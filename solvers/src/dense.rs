@@ -370,31 +370,56 @@ impl Scaled {
         self.step_d.fill(1.0);
         self.step_e.fill(1.0);
         let (mut copy, mut last_sweep) = (true, false);
+        // Column-major slices: column j of P̃ and Ã is contiguous, so a sweep
+        // runs without index arithmetic or bounds checks per entry.
+        let (p_in, a_in) = (qp.p().as_slice(), qp.a().as_slice());
         for pass in 0..=RUIZ_PASSES {
-            self.norm_e.fill(0.0);
+            let Self {
+                p,
+                a,
+                step_d,
+                step_e,
+                norm_d,
+                norm_e,
+                ..
+            } = self;
+            let (p, a) = (p.as_mut_slice(), a.as_mut_slice());
+            let (step_d, step_e) = (step_d.as_slice(), step_e.as_slice());
+            let (norm_d, norm_e) = (norm_d.as_mut_slice(), norm_e.as_mut_slice());
+            norm_e.fill(0.0);
             for j in 0..n {
-                let mut norm: f64 = 0.0;
-                let dj = self.step_d[j];
-                for i in 0..n {
-                    let v = &mut self.p[(i, j)];
-                    *v = if copy {
-                        qp.p()[(i, j)]
-                    } else {
-                        *v * (self.step_d[i] * dj)
-                    };
-                    norm = norm.max(v.abs());
+                let (pc, ac) = (&mut p[j * n..(j + 1) * n], &mut a[j * m..(j + 1) * m]);
+                if copy {
+                    pc.copy_from_slice(&p_in[j * n..(j + 1) * n]);
+                    ac.copy_from_slice(&a_in[j * m..(j + 1) * m]);
+                } else {
+                    let dj = step_d[j];
+                    for (v, &di) in pc.iter_mut().zip(step_d.iter()) {
+                        *v *= di * dj;
+                    }
+                    for (v, &er) in ac.iter_mut().zip(step_e.iter()) {
+                        *v *= er * dj;
+                    }
                 }
-                for r in 0..m {
-                    let v = &mut self.a[(r, j)];
-                    *v = if copy {
-                        qp.a()[(r, j)]
-                    } else {
-                        *v * (self.step_e[r] * dj)
-                    };
-                    norm = norm.max(v.abs());
-                    self.norm_e[r] = self.norm_e[r].max(v.abs());
+                // `if x > w { w = x }` is `w = w.max(x)` (a NaN is skipped by
+                // both) without max's NaN handling per entry.
+                let mut norm = 0.0f64;
+                for v in pc.iter() {
+                    let x = v.abs();
+                    if x > norm {
+                        norm = x;
+                    }
                 }
-                self.norm_d[j] = norm;
+                for (v, w) in ac.iter().zip(norm_e.iter_mut()) {
+                    let x = v.abs();
+                    if x > norm {
+                        norm = x;
+                    }
+                    if x > *w {
+                        *w = x;
+                    }
+                }
+                norm_d[j] = norm;
             }
             copy = false;
             self.d.component_mul_assign(&self.step_d);
