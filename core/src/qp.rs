@@ -133,11 +133,13 @@ impl QpProblem {
     /// the storage when the shape is already that (no allocation then).
     pub fn reshape(&mut self, n: usize, m: usize) {
         if (self.n(), self.m()) == (n, m) {
-            self.p.fill(0.0);
-            self.q.fill(0.0);
-            self.a.fill(0.0);
-            self.l.fill(0.0);
-            self.u.fill(0.0);
+            // Over slices: nalgebra's `fill` walks a generic strided iterator.
+            for v in [&mut self.p, &mut self.a] {
+                v.as_mut_slice().fill(0.0);
+            }
+            for v in [&mut self.q, &mut self.l, &mut self.u] {
+                v.as_mut_slice().fill(0.0);
+            }
         } else {
             *self = Self::zeros(n, m);
         }
@@ -270,7 +272,7 @@ pub struct QpData<'a> {
 
 /// The first non-finite entry of a matrix, counted row-major.
 fn check_finite(what: &'static str, m: &DMatrix<f64>) -> Result<(), QpError> {
-    if m.iter().all(|v| v.is_finite()) {
+    if m.as_slice().iter().all(|v| v.is_finite()) {
         return Ok(());
     }
     let cols = m.ncols();
@@ -285,7 +287,7 @@ fn check_finite(what: &'static str, m: &DMatrix<f64>) -> Result<(), QpError> {
 
 /// The first non-finite entry of a vector.
 fn check_finite_vector(what: &'static str, v: &DVector<f64>) -> Result<(), QpError> {
-    match v.iter().position(|v| !v.is_finite()) {
+    match v.as_slice().iter().position(|v| !v.is_finite()) {
         Some(index) => Err(QpError::NonFinite {
             what,
             index,
@@ -297,7 +299,7 @@ fn check_finite_vector(what: &'static str, v: &DVector<f64>) -> Result<(), QpErr
 
 /// Bounds not NaN and `l ≤ u`, row by row.
 fn check_bounds(l: &DVector<f64>, u: &DVector<f64>) -> Result<(), QpError> {
-    for (row, (&lower, &upper)) in l.iter().zip(u.iter()).enumerate() {
+    for (row, (&lower, &upper)) in l.as_slice().iter().zip(u.as_slice()).enumerate() {
         if lower.is_nan() || upper.is_nan() {
             let (what, value) = if lower.is_nan() {
                 ("l", lower)
@@ -320,11 +322,13 @@ fn check_bounds(l: &DVector<f64>, u: &DVector<f64>) -> Result<(), QpError> {
 /// `P` symmetric to 1e-12 of its largest entry (the worst pair is named).
 fn check_symmetric(p: &DMatrix<f64>) -> Result<(), QpError> {
     let n = p.nrows();
-    let scale = p.amax().max(1.0);
+    let s = p.as_slice();
+    let scale = s.iter().fold(1.0f64, |w, v| w.max(v.abs()));
     let mut worst = (0.0, 0, 0);
     for r in 0..n {
         for c in r + 1..n {
-            let d = (p[(r, c)] - p[(c, r)]).abs();
+            // Column-major: (r, c) is at c·n + r.
+            let d = (s[c * n + r] - s[r * n + c]).abs();
             if d > worst.0 {
                 worst = (d, r, c);
             }

@@ -286,16 +286,16 @@ struct Scaled {
     d: DVector<f64>,
     e: DVector<f64>,
     /// One pass's factors (`n`, `m`).
-    step_d: DVector<f64>,
-    step_e: DVector<f64>,
+    step_d: Vec<f64>,
+    step_e: Vec<f64>,
     /// The previous pass's factors (`n`, `m`), to see a pass undo it.
-    last_d: DVector<f64>,
-    last_e: DVector<f64>,
+    last_d: Vec<f64>,
+    last_e: Vec<f64>,
     /// One pass's column and row ∞-norms (`n`, `m`); once equilibrated,
     /// those of `[P̃; Ã]`'s columns and `Ã`'s rows (the last pass measures
     /// the data as left).
-    norm_d: DVector<f64>,
-    norm_e: DVector<f64>,
+    norm_d: Vec<f64>,
+    norm_e: Vec<f64>,
 }
 
 impl Default for Scaled {
@@ -308,12 +308,12 @@ impl Default for Scaled {
             u: DVector::zeros(0),
             d: DVector::zeros(0),
             e: DVector::zeros(0),
-            step_d: DVector::zeros(0),
-            step_e: DVector::zeros(0),
-            last_d: DVector::zeros(0),
-            last_e: DVector::zeros(0),
-            norm_d: DVector::zeros(0),
-            norm_e: DVector::zeros(0),
+            step_d: Vec::new(),
+            step_e: Vec::new(),
+            last_d: Vec::new(),
+            last_e: Vec::new(),
+            norm_d: Vec::new(),
+            norm_e: Vec::new(),
         }
     }
 }
@@ -349,22 +349,26 @@ impl Scaled {
         for (v, len) in [
             (&mut self.q, n),
             (&mut self.d, n),
-            (&mut self.step_d, n),
-            (&mut self.norm_d, n),
-            (&mut self.last_d, n),
             (&mut self.l, m),
             (&mut self.u, m),
             (&mut self.e, m),
-            (&mut self.step_e, m),
-            (&mut self.norm_e, m),
-            (&mut self.last_e, m),
         ] {
             if v.len() != len {
                 *v = DVector::zeros(len);
             }
         }
-        self.d.fill(1.0);
-        self.e.fill(1.0);
+        for (v, len) in [
+            (&mut self.step_d, n),
+            (&mut self.norm_d, n),
+            (&mut self.last_d, n),
+            (&mut self.step_e, m),
+            (&mut self.norm_e, m),
+            (&mut self.last_e, m),
+        ] {
+            v.resize(len, 0.0);
+        }
+        self.d.as_mut_slice().fill(1.0);
+        self.e.as_mut_slice().fill(1.0);
         // The copy is the first pass's scaling (by 1); each sweep scales by
         // the last pass's factors and measures the result's norms at once.
         self.step_d.fill(1.0);
@@ -384,8 +388,6 @@ impl Scaled {
                 ..
             } = self;
             let (p, a) = (p.as_mut_slice(), a.as_mut_slice());
-            let (step_d, step_e) = (step_d.as_slice(), step_e.as_slice());
-            let (norm_d, norm_e) = (norm_d.as_mut_slice(), norm_e.as_mut_slice());
             norm_e.fill(0.0);
             for j in 0..n {
                 let (pc, ac) = (&mut p[j * n..(j + 1) * n], &mut a[j * m..(j + 1) * m]);
@@ -422,25 +424,24 @@ impl Scaled {
                 norm_d[j] = norm;
             }
             copy = false;
-            self.d.component_mul_assign(&self.step_d);
-            self.e.component_mul_assign(&self.step_e);
+            for (d, f) in self.d.as_mut_slice().iter_mut().zip(&self.step_d) {
+                *d *= f;
+            }
+            for (e, f) in self.e.as_mut_slice().iter_mut().zip(&self.step_e) {
+                *e *= f;
+            }
             if pass == RUIZ_PASSES || last_sweep {
                 break;
             }
-            self.last_d.copy_from(&self.step_d);
-            self.last_e.copy_from(&self.step_e);
-            for (f, &norm) in self.step_d.iter_mut().zip(self.norm_d.iter()) {
+            self.last_d.copy_from_slice(&self.step_d);
+            self.last_e.copy_from_slice(&self.step_e);
+            for (f, &norm) in self.step_d.iter_mut().zip(&self.norm_d) {
                 *f = ruiz_factor(norm);
             }
-            for (f, &norm) in self.step_e.iter_mut().zip(self.norm_e.iter()) {
+            for (f, &norm) in self.step_e.iter_mut().zip(&self.norm_e) {
                 *f = ruiz_factor(norm);
             }
-            if self
-                .step_d
-                .iter()
-                .chain(self.step_e.iter())
-                .all(|&f| f == 1.0)
-            {
+            if self.step_d.iter().chain(&self.step_e).all(|&f| f == 1.0) {
                 break;
             }
             // A pass that undoes the last one (powers of two: exactly)
@@ -450,20 +451,24 @@ impl Scaled {
             // result to the bit (on a serial chain one column's factor flips
             // between ½ and 2, and every solve ran all the passes).
             let undoes = pass > 0
-                && (self.step_d.iter().zip(self.last_d.iter()))
-                    .chain(self.step_e.iter().zip(self.last_e.iter()))
+                && (self.step_d.iter().zip(&self.last_d))
+                    .chain(self.step_e.iter().zip(&self.last_e))
                     .all(|(s, l)| s * l == 1.0);
             if undoes && (RUIZ_PASSES - pass) % 2 == 0 {
                 break;
             }
             last_sweep = undoes;
         }
-        self.q.copy_from(qp.q());
-        self.q.component_mul_assign(&self.d);
-        self.l.copy_from(qp.l());
-        self.l.component_mul_assign(&self.e);
-        self.u.copy_from(qp.u());
-        self.u.component_mul_assign(&self.e);
+        for (to, from, factor) in [
+            (&mut self.q, qp.q(), &self.d),
+            (&mut self.l, qp.l(), &self.e),
+            (&mut self.u, qp.u(), &self.e),
+        ] {
+            let pairs = from.as_slice().iter().zip(factor.as_slice());
+            for (t, (v, f)) in to.as_mut_slice().iter_mut().zip(pairs) {
+                *t = v * f;
+            }
+        }
     }
 }
 

@@ -251,7 +251,7 @@ impl StageQp {
                 let gx_at = |r: usize| gx.map_or(0.0, |g| g[r]);
                 if let Role::Cost(w) = role {
                     // w‖G(x* + Nz) − b‖² = ½zᵀ(2w(GN)ᵀGN)z − 2w(b − Gx*)ᵀGN z + const.
-                    p.view_mut((0, 0), (k, k)).gemm_tr(2.0 * w, gn, gn, 1.0);
+                    add_gram(p, k, 2.0 * w, gn, &mut rs.nonzero);
                     ensure_len(&mut rs.b, dim);
                     rs.b.copy_from(&c.lower);
                     if let Some(gx) = gx {
@@ -300,6 +300,52 @@ fn mul_into(a: &DMatrix<f64>, b: &DMatrix<f64>, out: &mut DMatrix<f64>) {
             }
         }
     }
+}
+
+/// `P[..k, ..k] += α GᵀG` for a task's `G` (`dim × k`), equal to nalgebra's
+/// `gemm_tr(α, G, G, 1)` to the bit, over slices and skipping `G`'s zero
+/// columns (a coordination's gradient is zero over the other arm's joints):
+/// a zero column's products are exact zeros, so the sums are unchanged.
+/// `nonzero` is scratch (no allocation once sized).
+fn add_gram(
+    p: &mut DMatrix<f64>,
+    k: usize,
+    alpha: f64,
+    g: &DMatrix<f64>,
+    nonzero: &mut Vec<usize>,
+) {
+    let (dim, n) = (g.nrows(), p.nrows());
+    let g = g.as_slice();
+    let column = |j: usize| &g[j * dim..(j + 1) * dim];
+    nonzero.clear();
+    nonzero.extend((0..k).filter(|&j| column(j).iter().any(|&v| v != 0.0)));
+    let p = p.as_mut_slice();
+    for &j in nonzero.iter() {
+        for &i in nonzero.iter() {
+            p[j * n + i] += alpha * dot(column(i), column(j));
+        }
+    }
+}
+
+/// `aᵀb` summed in the order of nalgebra's `dot` (eight running sums, then
+/// the rest), so results equal nalgebra's products to the bit.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 8];
+    let (a8, b8) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (a_rest, b_rest) = (a8.remainder(), b8.remainder());
+    for (x, y) in a8.zip(b8) {
+        for t in 0..8 {
+            acc[t] += x[t] * y[t];
+        }
+    }
+    let mut sum = 0.0;
+    for t in 0..4 {
+        sum += acc[t] + acc[t + 4];
+    }
+    for (x, y) in a_rest.iter().zip(b_rest) {
+        sum += x * y;
+    }
+    sum
 }
 
 /// What a constraint is at the priority level being solved.
@@ -433,6 +479,8 @@ struct RowScratch {
     gx: DVector<f64>,
     /// `b − G x*` of a least-squares cost.
     b: DVector<f64>,
+    /// The nonzero columns of `G N`, for [`add_gram`].
+    nonzero: Vec<usize>,
 }
 
 impl Default for RowScratch {
@@ -441,6 +489,7 @@ impl Default for RowScratch {
             gn: DMatrix::zeros(0, 0),
             gx: DVector::zeros(0),
             b: DVector::zeros(0),
+            nonzero: Vec::new(),
         }
     }
 }

@@ -151,24 +151,29 @@ pub(super) fn linearise(
     if full.shape() != (dim, width) {
         *full = DMatrix::zeros(dim, width);
     } else {
-        full.fill(0.0);
+        // Slices here and below: nalgebra's element iterators and 2-D
+        // indexing cost several instructions per entry on this hot path.
+        full.as_mut_slice().fill(0.0);
     }
-    lin.value.fill(0.0);
+    lin.value.as_mut_slice().fill(0.0);
     if bufs.dt.len() <= index {
         bufs.dt.resize_with(index + 1, || DVector::zeros(0));
     }
     let dt = &mut bufs.dt[index];
     ensure_len(dt, dim);
-    dt.fill(0.0);
+    dt.as_mut_slice().fill(0.0);
     let task = &c.task;
     task.value(ctx, &mut lin.value).map_err(err)?;
     task.gradient(ctx, full).map_err(err)?;
     task.time_derivative(ctx, dt).map_err(err)?;
+    let (entries, outside) = (full.as_slice(), bufs.outside.as_slice());
     for r in 0..dim {
         // Known velocities of columns outside the stage move right; a
         // non-finite gradient entry anywhere makes `shift` non-finite
         // (∞ · 0 is NaN), so the row's checks cover the whole gradient.
-        let shift: f64 = (0..width).map(|k| full[(r, k)] * bufs.outside[k]).sum();
+        // Row r of the column-major gradient: every dim-th entry from r.
+        let row = entries.iter().skip(r).step_by(dim);
+        let shift: f64 = row.zip(outside).map(|(g, k)| g * k).sum();
         for (what, ok) in [
             ("value", lin.value[r].is_finite()),
             ("gradient", shift.is_finite()),
@@ -185,9 +190,9 @@ pub(super) fn linearise(
         let (lo, hi) = c.rule.bounds(lin.value[r], c.desired[r], dt[r]);
         lin.lower[r] = lo - shift;
         lin.upper[r] = hi - shift;
-        for (j, &col) in columns.iter().enumerate() {
-            lin.gradient[(r, j)] = full[(r, col)];
-        }
+    }
+    for (j, &col) in columns.iter().enumerate() {
+        lin.gradient.column_mut(j).copy_from(&full.column(col));
     }
     lin.desired.copy_from(&c.desired);
     lin.relation = c.rule.relation();

@@ -407,10 +407,10 @@ impl Stage {
         if work.h.shape() != (width, width) {
             work.h = DMatrix::zeros(width, width);
         } else {
-            work.h.fill(0.0);
+            work.h.as_mut_slice().fill(0.0);
         }
         ensure_len(&mut work.g, width);
-        work.g.fill(0.0);
+        work.g.as_mut_slice().fill(0.0);
         for o in &self.objectives {
             o.accumulate(ctx, &mut work.h, &mut work.g)
                 .map_err(|source| StageError::Task {
@@ -423,17 +423,20 @@ impl Stage {
             built.hessian = DMatrix::zeros(n, n);
         }
         ensure_len(&mut built.linear, n);
-        let outside = work.rows.outside();
+        let outside = work.rows.outside().as_slice();
+        let h = work.h.as_slice();
+        // Row `ci` of the column-major `H`: every width-th entry from ci.
+        let h_row = |ci: usize| h[ci..].iter().step_by(width);
         for (i, &ci) in self.columns.iter().enumerate() {
             for (j, &cj) in self.columns.iter().enumerate() {
-                built.hessian[(i, j)] = work.h[(ci, cj)];
+                built.hessian[(i, j)] = h[cj * width + ci];
             }
-            let shift: f64 = (0..width).map(|k| work.h[(ci, k)] * outside[k]).sum();
+            let shift: f64 = h_row(ci).zip(outside).map(|(h, k)| h * k).sum();
             built.linear[i] = work.g[ci] + shift;
         }
         // As for the tasks: a non-finite `H` entry leaves `linear` non-finite.
-        let rows_finite = |k: usize| (0..width).all(|j| work.h[(k, j)].is_finite());
-        if !(built.linear.iter().all(|v| v.is_finite())
+        let rows_finite = |k: usize| h_row(k).all(|v| v.is_finite());
+        if !(built.linear.as_slice().iter().all(|v| v.is_finite())
             && self.columns.iter().all(|&c| rows_finite(c)))
         {
             return Err(StageError::NonFinite {
