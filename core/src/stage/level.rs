@@ -415,11 +415,14 @@ fn null_space_into<'a>(
     span.vv.clear();
     let mut rank = 0;
     let mut top = 0.0;
+    // Column c of `Gᵀ` is `g[c n..(c + 1) n]` (column-major); rows `j..` of it
+    // are a contiguous tail, so the reflections run over slices.
+    let g = gt.as_mut_slice();
     for j in 0..n.min(r) {
         // The column of largest norm below row j.
         let mut best = (0.0, j);
         for c in j..r {
-            let s: f64 = gt.view_range(j.., c).iter().map(|v| v * v).sum();
+            let s: f64 = g[c * n + j..(c + 1) * n].iter().map(|v| v * v).sum();
             if s > best.0 {
                 best = (s, c);
             }
@@ -431,18 +434,23 @@ fn null_space_into<'a>(
         if norm <= 1e-6 * top {
             break;
         }
-        gt.swap_columns(j, best.1);
+        if best.1 != j {
+            let (head, tail) = g.split_at_mut(best.1 * n);
+            head[j * n..(j + 1) * n].swap_with_slice(&mut tail[..n]);
+        }
         // The reflector v = x − αe₁ of column j below row j, α = −sign(x₀)‖x‖.
-        let alpha = if gt[(j, j)] > 0.0 { -norm } else { norm };
-        gt[(j, j)] -= alpha;
-        let vv: f64 = gt.view_range(j.., j).iter().map(|v| v * v).sum();
+        let alpha = if g[j * n + j] > 0.0 { -norm } else { norm };
+        g[j * n + j] -= alpha;
+        let (head, tail) = g.split_at_mut((j + 1) * n);
+        let v = &head[j * n + j..];
+        let vv: f64 = v.iter().map(|v| v * v).sum();
         span.vv.push(vv);
         if vv > 0.0 {
-            for c in j + 1..r {
-                let s = 2.0 * gt.view_range(j.., j).dot(&gt.view_range(j.., c)) / vv;
-                for i in j..n {
-                    let v = gt[(i, j)];
-                    gt[(i, c)] -= s * v;
+            for column in tail.chunks_exact_mut(n).take(r - j - 1) {
+                let y = &mut column[j..];
+                let s = 2.0 * dot(v, y) / vv;
+                for (y, &v) in y.iter_mut().zip(v) {
+                    *y -= s * v;
                 }
             }
         }
@@ -451,20 +459,23 @@ fn null_space_into<'a>(
     if basis.shape() != (n, n - rank) {
         *basis = DMatrix::zeros(n, n - rank);
     } else {
-        basis.fill(0.0);
+        basis.as_mut_slice().fill(0.0);
     }
     for t in 0..n - rank {
         basis[(rank + t, t)] = 1.0;
     }
     // Q e = H₀ H₁ ⋯ H_{rank−1} e.
+    let b = basis.as_mut_slice();
     for (j, &vv) in span.vv.iter().enumerate().rev() {
         if vv == 0.0 {
             continue;
         }
-        for t in 0..n - rank {
-            let s = 2.0 * gt.view_range(j.., j).dot(&basis.view_range(j.., t)) / vv;
-            for i in j..n {
-                basis[(i, t)] -= s * gt[(i, j)];
+        let v = &g[j * n + j..(j + 1) * n];
+        for column in b.chunks_exact_mut(n) {
+            let y = &mut column[j..];
+            let s = 2.0 * dot(v, y) / vv;
+            for (y, &v) in y.iter_mut().zip(v) {
+                *y -= s * v;
             }
         }
     }
