@@ -319,16 +319,32 @@ impl Default for Scaled {
 }
 
 /// The power of two nearest `1/√norm` (1 for a zero or non-finite norm),
-/// within `2^±RUIZ_STEP`.
+/// within `2^±RUIZ_STEP`: `2^k`, `k = round(−½·log2 norm)`.
 fn ruiz_factor(norm: f64) -> f64 {
     // round(−½·log2 norm) is 0 exactly on (½, 2): the common case, no log.
     if (norm > 0.5 && norm < 2.0) || norm == 0.0 || !norm.is_finite() {
         return 1.0;
     }
-    let k = (-0.5 * norm.log2()).round();
-    // A finite norm's log2 is within ±1075, so k is an integer in ±538,
-    // clamped to ±RUIZ_STEP: the conversion is exact.
-    2f64.powi((k as i32).clamp(-RUIZ_STEP, RUIZ_STEP))
+    // norm = 2^e·(1 + f), f ∈ [0, 1): −½·log2 norm = −(e + log2(1 + f))/2
+    // rounds to −⌈e/2⌉ while log2(1 + f) is inside (0, 1). Away from its ends
+    // (f within 1e-10 of 0 or 1) the rounding error of `log2`, below 1e-12
+    // for any exponent, cannot cross a rounding boundary, so the exponent
+    // bits give the same k as the formula without a log; at the ends, and
+    // for subnormal norms, the formula decides.
+    let bits = norm.to_bits();
+    let (biased, fraction) = ((bits >> 52) & 0x7ff, bits & ((1 << 52) - 1));
+    const EDGE: u64 = 450_360; // ≈ 1e-10 · 2^52
+    let k = if biased != 0 && fraction > EDGE && fraction < (1 << 52) - EDGE {
+        let e = biased as i32 - 1023;
+        -(e + 1).div_euclid(2)
+    } else {
+        // A finite norm's log2 is within ±1075, so k is an integer in ±538:
+        // the conversion is exact.
+        (-0.5 * norm.log2()).round() as i32
+    };
+    let k = k.clamp(-RUIZ_STEP, RUIZ_STEP);
+    // 2^k for |k| ≤ 32 from its exponent bits (exactly `2f64.powi(k)`).
+    f64::from_bits(((1023 + k) as u64) << 52)
 }
 
 impl Scaled {
@@ -1408,4 +1424,49 @@ fn at_most(value: f64, limit: f64) -> bool {
 /// `value < limit`, false when either is NaN.
 fn below(value: f64, limit: f64) -> bool {
     value < limit
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The factor as defined: `2^clamp(round(−½·log2 norm))`.
+    fn by_formula(norm: f64) -> f64 {
+        if norm == 0.0 || !norm.is_finite() {
+            return 1.0;
+        }
+        let k = (-0.5 * norm.log2()).round() as i32;
+        2f64.powi(k.clamp(-RUIZ_STEP, RUIZ_STEP))
+    }
+
+    #[test]
+    fn the_ruiz_factor_from_exponent_bits_is_the_formula_s() {
+        let subnormal = [5e-324, 1e-320, f64::MIN_POSITIVE / 3.0];
+        let mut norms = vec![0.0, f64::MAX, f64::INFINITY, f64::NAN];
+        norms.extend(subnormal);
+        // Every normal power of two, its neighbours in floating point and
+        // points between, where a rounding boundary of the formula lies.
+        for e in -1022..1024 {
+            let p = 2f64.powi(e);
+            let (up, down) = (
+                f64::from_bits(p.to_bits() + 1),
+                f64::from_bits(p.to_bits() - 1),
+            );
+            norms.extend([p, up, down, p * (1.0 + 1e-10), p * (2.0 - 1e-10)]);
+            norms.extend([p * 1.5, p * 1.25, p * 1.999_999, p * 1.000_001]);
+        }
+        // A sweep of ordinary magnitudes.
+        let mut x = 1e-30;
+        while x < 1e30 {
+            norms.push(x);
+            x *= 1.001_37;
+        }
+        for norm in norms {
+            assert_eq!(
+                ruiz_factor(norm).to_bits(),
+                by_formula(norm).to_bits(),
+                "norm {norm:e}"
+            );
+        }
+    }
 }
