@@ -217,7 +217,7 @@ fn zeroed(m: &mut Option<Matrix6xX<f64>>, width: usize) -> &mut Matrix6xX<f64> {
         *m = None;
     }
     let j = m.get_or_insert_with(|| Matrix6xX::zeros(width));
-    j.fill(0.0);
+    j.as_mut_slice().fill(0.0);
     j
 }
 
@@ -243,7 +243,7 @@ pub(crate) fn derivatives_from_spatial_columns(
     d.truncate(width);
     for m in d.iter_mut() {
         if m.ncols() == width {
-            m.fill(0.0);
+            m.as_mut_slice().fill(0.0);
         } else {
             *m = Matrix6xX::zeros(width);
         }

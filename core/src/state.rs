@@ -180,7 +180,12 @@ impl KinematicState {
         group: &JointGroup,
         out: &mut Matrix<f64, U6, Dyn, S>,
     ) {
-        out.fill(0.0);
+        // Indexed: a view's `fill` walks nalgebra's strided iterator.
+        for j in 0..out.ncols() {
+            for i in 0..6 {
+                out[(i, j)] = 0.0;
+            }
+        }
         let p_f = self.world_from_link[frame.0].translation;
         let (up, down) = self.path(reference, frame);
         for pj in up.chain(down) {

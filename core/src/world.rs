@@ -319,7 +319,8 @@ impl World {
         if out.ncols() != self.width() {
             *out = Matrix6xX::zeros(self.width());
         } else {
-            out.fill(0.0);
+            // A slice fill: nalgebra's `fill` walks a strided iterator.
+            out.as_mut_slice().fill(0.0);
         }
         let dof = self.state.tree().dof();
         let (link, point) = match *frame {

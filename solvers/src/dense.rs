@@ -573,7 +573,7 @@ impl QpSolver for Dense {
         out.x.copy_from(x);
         out.x.component_mul_assign(&self.scaled.d);
         let violation = violation(qp.a(), qp.l(), qp.u(), &out.x, &mut ws.ax);
-        if violation.is_nan() || violation > 1e-7 * (1.0 + out.x.amax()) {
+        if violation.is_nan() || violation > 1e-7 * (1.0 + amax(&out.x)) {
             return Err(failed(format!(
                 "lost feasibility (violation {violation:e}) on an ill-conditioned problem"
             )));
@@ -634,7 +634,7 @@ impl Dense {
                 *v = DVector::zeros(n);
             }
         }
-        self.prox.x.fill(0.0);
+        self.prox.x.as_mut_slice().fill(0.0);
         let mut iterations = 0;
         let mut converged = false;
         for _ in 0..PROXIMAL_STEPS {
@@ -654,7 +654,7 @@ impl Dense {
             self.scaled.p.mul_to(next, &mut self.ws.px);
             std::mem::swap(&mut self.prox.x, &mut self.ws.x);
             let x = &self.prox.x;
-            if x.amax() > 1e7 * (1.0 + self.scaled.q.amax()) {
+            if amax(x) > 1e7 * (1.0 + amax(&self.scaled.q)) {
                 return Err(SolveError::Unbounded {
                     backend: "dense",
                     problem: Box::new(qp.clone()),
@@ -664,8 +664,8 @@ impl Dense {
             // size 1e-18, of a q of 1e-13, is not converged after one step), or
             // when what the proximal term leaves in the stationarity,
             // δ·‖x − x_k‖, is far below the optimality check's tolerance.
-            let terms = self.scaled.q.amax().max(self.ws.px.amax());
-            if step <= 1e-10 * x.amax() || damping * step <= PROXIMAL_STOP * terms {
+            let terms = amax(&self.scaled.q).max(amax(&self.ws.px));
+            if step <= 1e-10 * amax(x) || damping * step <= PROXIMAL_STOP * terms {
                 converged = true;
                 break;
             }
@@ -1348,7 +1348,7 @@ fn kkt_error(
         return Some("x is not finite".into());
     }
     p.mul_to(x, px);
-    aty.fill(0.0);
+    aty.as_mut_slice().fill(0.0);
     for (c, &mu) in active.iter().zip(multipliers) {
         for (j, v) in aty.iter_mut().enumerate() {
             *v += mu * c.sign * a[(c.row, j)];
@@ -1371,8 +1371,8 @@ fn kkt_error(
         }
         terms_size = terms_size.max(terms);
     }
-    let size = (px.amax().max(q.amax()).max(aty.amax()) * tol).max(terms_size * ROUNDING) / tol;
-    let stationarity = residual.amax();
+    let size = (amax(px).max(amax(q)).max(amax(aty)) * tol).max(terms_size * ROUNDING) / tol;
+    let stationarity = amax(residual);
     if !at_most(stationarity, tol * size) {
         return Some(format!(
             "stationarity residual {stationarity:.1e} against terms of size {size:.1e}"
@@ -1390,7 +1390,7 @@ fn kkt_error(
         ));
     }
     a.mul_to(x, ax);
-    let x_max = x.amax();
+    let x_max = amax(x);
     // A row's terms: its own size times x's, or its bound.
     let scale = |r: usize, bound: f64| (data.norm_e[r] * x_max).max(bound.abs());
     for r in 0..a.nrows() {
@@ -1414,6 +1414,11 @@ fn kkt_error(
         }
     }
     None
+}
+
+/// The largest `|vᵢ|` (0 when empty), nalgebra's `amax` over the slice.
+fn amax(v: &DVector<f64>) -> f64 {
+    v.as_slice().iter().fold(0.0, |w: f64, x| w.max(x.abs()))
 }
 
 /// `value ≤ limit`, false when either is NaN (a NaN fails every test).

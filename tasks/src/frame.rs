@@ -162,8 +162,11 @@ impl Task for FrameTracking {
         let (_, e) = pose_error(&actual, &desired);
         self.jacobian.with(ctx, &self.frame, self.reference, |j| {
             if let Target::Frame(f) = &self.target {
-                self.target_jacobian
-                    .with(ctx, f, self.reference, |jt| *j -= &*jt)?;
+                self.target_jacobian.with(ctx, f, self.reference, |jt| {
+                    for (a, b) in j.as_mut_slice().iter_mut().zip(jt.as_slice()) {
+                        *a -= b;
+                    }
+                })?;
             }
             write_gradient(self.part, j, &e, out);
             Ok::<_, TaskError>(())

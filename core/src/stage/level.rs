@@ -152,11 +152,12 @@ impl StageQp {
                 .map(|(_, c)| c);
             null_space_into(fixed, n, &mut scratch.span, basis);
         } else {
-            offset.fill(0.0);
+            offset.as_mut_slice().fill(0.0);
             if basis.shape() != (n, n) {
                 *basis = DMatrix::identity(n, n);
             } else {
-                basis.fill_with_identity();
+                basis.as_mut_slice().fill(0.0);
+                basis.fill_diagonal(1.0);
             }
         }
         // Each level may use up the tolerance the one before was given: the
@@ -288,7 +289,7 @@ impl StageQp {
 /// `mul_to` hands products with every dimension above 5 to matrixmultiply,
 /// which allocates packing buffers at each call.)
 fn mul_into(a: &DMatrix<f64>, b: &DMatrix<f64>, out: &mut DMatrix<f64>) {
-    out.fill(0.0);
+    out.as_mut_slice().fill(0.0);
     let k = b.ncols();
     for (l, column) in a.column_iter().enumerate() {
         for (i, &a_il) in column.iter().enumerate() {

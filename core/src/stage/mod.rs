@@ -504,7 +504,7 @@ impl Stage {
         }
         let x = &mut out.velocities;
         ensure_len(x, n);
-        x.fill(0.0);
+        x.as_mut_slice().fill(0.0);
         let mut solved = 0;
         let mut degraded = None;
         for ((index, &level), level_qp) in

@@ -108,7 +108,7 @@ impl Stack {
         if known.len() != width {
             *known = DVector::zeros(width);
         }
-        known.fill(0.0);
+        known.as_mut_slice().fill(0.0);
         self.sum.clear();
         self.sum.resize(width, 0.0);
         self.count.clear();
