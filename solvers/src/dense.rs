@@ -545,9 +545,19 @@ impl QpSolver for Dense {
         self.scaled.equilibrate(qp);
         let damping = factor(&self.scaled.p, &mut self.ws.chol)
             .ok_or_else(|| failed("P could not be factored".into()))?;
-        self.ws.row_norms.clear();
-        let a = &self.scaled.a;
-        self.ws.row_norms.extend((0..m).map(|r| a.row(r).norm()));
+        // ‖Ãᵣ‖ summed column by column (contiguous), in the order of
+        // nalgebra's `row(r).norm()`.
+        let norms = &mut self.ws.row_norms;
+        norms.clear();
+        norms.resize(m, 0.0);
+        for column in self.scaled.a.as_slice().chunks_exact(m.max(1)) {
+            for (w, v) in norms.iter_mut().zip(column) {
+                *w += v * v;
+            }
+        }
+        for w in norms.iter_mut() {
+            *w = w.sqrt();
+        }
         let (iterations, status, proximal) = if damping == 0.0 {
             let it = self.active_set(qp, damping, None, start)?;
             (it, QpStatus::Solved, false)
@@ -646,9 +656,8 @@ impl Dense {
             iterations += result?;
             // The new iterate is in self.ws.x, the last one in self.prox.x.
             let next = &self.ws.x;
-            let step = next
-                .iter()
-                .zip(self.prox.x.iter())
+            let step = (next.as_slice().iter())
+                .zip(self.prox.x.as_slice())
                 .fold(0.0, |w: f64, (a, b)| w.max((a - b).abs()));
             // P̃x for the convergence test below.
             self.scaled.p.mul_to(next, &mut self.ws.px);
@@ -817,7 +826,7 @@ fn refine(system: &System, run: &mut Run) {
         kkt.z.copy_from(run.x);
         kkt.r.clear();
         kkt.r.extend_from_slice(run.multipliers);
-        for (x, dx) in run.x.iter_mut().zip(&kkt.rhs[..n]) {
+        for (x, dx) in run.x.as_mut_slice().iter_mut().zip(&kkt.rhs[..n]) {
             *x += dx;
         }
         // The unknown is −μ.
@@ -902,7 +911,7 @@ fn next_constraint(system: &System, run: &mut Run, tol: f64) -> Option<Active> {
 fn add(system: &System, run: &mut Run, p: Active) -> Result<(), SolveError> {
     let qp = system.qp;
     let (a, l, u) = (&system.data.a, &system.data.l, &system.data.u);
-    for (dst, &src) in run.normal.iter_mut().zip(a.row(p.row).iter()) {
+    for (dst, src) in run.normal.as_mut_slice().iter_mut().zip(row(a, p.row)) {
         *dst = src * p.sign;
     }
     let normal = &*run.normal;
@@ -1085,7 +1094,7 @@ fn directions(system: &System, active: &[Active], normal: &DVector<f64>, kkt: &m
     let d = n + k;
     kkt_matrix(system, active, kkt);
     kkt.rhs.clear();
-    kkt.rhs.extend(normal.iter());
+    kkt.rhs.extend_from_slice(normal.as_slice());
     kkt.rhs.resize(d, 0.0);
     lu_in_place(&mut kkt.lu, d, &mut kkt.swaps);
     if !lu_solve(&kkt.lu, d, &kkt.swaps, &mut kkt.rhs) {
@@ -1213,10 +1222,10 @@ fn dependent(a: &DMatrix<f64>, active: &[Active], normal: &DVector<f64>, span: &
     }
     span.qr.clear();
     for c in active {
-        span.qr.extend(a.row(c.row).iter());
+        span.qr.extend(row(a, c.row));
     }
     span.w.clear();
-    span.w.extend(normal.iter());
+    span.w.extend_from_slice(normal.as_slice());
     let (qr, w) = (&mut span.qr[..], &mut span.w[..]);
     for j in 0..k {
         // The reflector v = x − αe₁ of column j below row j, α = −sign(x₀)‖x‖.
@@ -1255,10 +1264,20 @@ fn dependent(a: &DMatrix<f64>, active: &[Active], normal: &DVector<f64>, span: &
 /// [`QpProblem::row_dot`] `(Ax)_row` without its allocation: the row is
 /// copied into `buffer` (`n`), then dotted with `x` as two columns.
 fn row_dot(a: &DMatrix<f64>, row: usize, x: &DVector<f64>, buffer: &mut DVector<f64>) -> f64 {
-    for (dst, &src) in buffer.iter_mut().zip(a.row(row).iter()) {
+    for (dst, src) in buffer.as_mut_slice().iter_mut().zip(self::row(a, row)) {
         *dst = src;
     }
     buffer.dot(x)
+}
+
+/// The entries of row `r` of a column-major matrix, in column order (every
+/// `nrows`-th entry from `r`).
+fn row(a: &DMatrix<f64>, r: usize) -> impl Iterator<Item = f64> + '_ {
+    a.as_slice()
+        .iter()
+        .skip(r)
+        .step_by(a.nrows().max(1))
+        .copied()
 }
 
 /// The most violated inequality side not already active, signed so it
@@ -1344,13 +1363,13 @@ fn kkt_error(
 ) -> Option<String> {
     let (p, q, a, l, u) = (&data.p, &data.q, &data.a, &data.l, &data.u);
     let tol = KKT_TOLERANCE;
-    if x.iter().any(|v| !v.is_finite()) {
+    if x.as_slice().iter().any(|v| !v.is_finite()) {
         return Some("x is not finite".into());
     }
     p.mul_to(x, px);
     aty.as_mut_slice().fill(0.0);
     for (c, &mu) in active.iter().zip(multipliers) {
-        for (j, v) in aty.iter_mut().enumerate() {
+        for (j, v) in aty.as_mut_slice().iter_mut().enumerate() {
             *v += mu * c.sign * a[(c.row, j)];
         }
     }
