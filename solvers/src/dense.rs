@@ -296,6 +296,13 @@ struct Scaled {
     /// the data as left).
     norm_d: Vec<f64>,
     norm_e: Vec<f64>,
+    /// The rows of `P`'s and `A`'s nonzero entries, column after column,
+    /// and each column's range in them: found by the copy, swept by the
+    /// passes after it (a zero stays zero and never sets a norm; a bounds
+    /// row of `A` has one entry in `n`).
+    nonzero_p: Vec<usize>,
+    nonzero_a: Vec<usize>,
+    columns: Vec<(usize, usize, usize, usize)>,
 }
 
 impl Default for Scaled {
@@ -314,6 +321,9 @@ impl Default for Scaled {
             last_e: Vec::new(),
             norm_d: Vec::new(),
             norm_e: Vec::new(),
+            nonzero_p: Vec::new(),
+            nonzero_a: Vec::new(),
+            columns: Vec::new(),
         }
     }
 }
@@ -383,6 +393,13 @@ impl Scaled {
         ] {
             v.resize(len, 0.0);
         }
+        // Room for every entry, so a pattern that fills in never allocates.
+        self.nonzero_p.clear();
+        self.nonzero_a.clear();
+        self.columns.clear();
+        reserve(&mut self.nonzero_p, n * n);
+        reserve(&mut self.nonzero_a, m * n);
+        reserve(&mut self.columns, n);
         self.d.as_mut_slice().fill(1.0);
         self.e.as_mut_slice().fill(1.0);
         // The copy is the first pass's scaling (by 1); each sweep scales by
@@ -401,40 +418,62 @@ impl Scaled {
                 step_e,
                 norm_d,
                 norm_e,
+                nonzero_p,
+                nonzero_a,
+                columns,
                 ..
             } = self;
             let (p, a) = (p.as_mut_slice(), a.as_mut_slice());
             norm_e.fill(0.0);
             for j in 0..n {
                 let (pc, ac) = (&mut p[j * n..(j + 1) * n], &mut a[j * m..(j + 1) * m]);
-                if copy {
-                    pc.copy_from_slice(&p_in[j * n..(j + 1) * n]);
-                    ac.copy_from_slice(&a_in[j * m..(j + 1) * m]);
-                } else {
-                    let dj = step_d[j];
-                    for (v, &di) in pc.iter_mut().zip(step_d.iter()) {
-                        *v *= di * dj;
-                    }
-                    for (v, &er) in ac.iter_mut().zip(step_e.iter()) {
-                        *v *= er * dj;
-                    }
-                }
                 // `if x > w { w = x }` is `w = w.max(x)` (a NaN is skipped by
                 // both) without max's NaN handling per entry.
                 let mut norm = 0.0f64;
-                for v in pc.iter() {
-                    let x = v.abs();
-                    if x > norm {
-                        norm = x;
+                if copy {
+                    pc.copy_from_slice(&p_in[j * n..(j + 1) * n]);
+                    ac.copy_from_slice(&a_in[j * m..(j + 1) * m]);
+                    let p_from = nonzero_p.len();
+                    for (i, v) in pc.iter().enumerate().filter(|(_, v)| **v != 0.0) {
+                        nonzero_p.push(i);
+                        let x = v.abs();
+                        if x > norm {
+                            norm = x;
+                        }
                     }
-                }
-                for (v, w) in ac.iter().zip(norm_e.iter_mut()) {
-                    let x = v.abs();
-                    if x > norm {
-                        norm = x;
+                    let a_from = nonzero_a.len();
+                    for (r, v) in ac.iter().enumerate().filter(|(_, v)| **v != 0.0) {
+                        nonzero_a.push(r);
+                        let x = v.abs();
+                        if x > norm {
+                            norm = x;
+                        }
+                        if x > norm_e[r] {
+                            norm_e[r] = x;
+                        }
                     }
-                    if x > *w {
-                        *w = x;
+                    columns.push((p_from, nonzero_p.len(), a_from, nonzero_a.len()));
+                } else {
+                    let dj = step_d[j];
+                    let (p_from, p_to, a_from, a_to) = columns[j];
+                    for &i in &nonzero_p[p_from..p_to] {
+                        let v = &mut pc[i];
+                        *v *= step_d[i] * dj;
+                        let x = v.abs();
+                        if x > norm {
+                            norm = x;
+                        }
+                    }
+                    for &r in &nonzero_a[a_from..a_to] {
+                        let v = &mut ac[r];
+                        *v *= step_e[r] * dj;
+                        let x = v.abs();
+                        if x > norm {
+                            norm = x;
+                        }
+                        if x > norm_e[r] {
+                            norm_e[r] = x;
+                        }
                     }
                 }
                 norm_d[j] = norm;
