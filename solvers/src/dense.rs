@@ -28,7 +28,12 @@
 //! A positive *semi*definite `P` (a priority level of slacks alone) is
 //! solved by proximal-point iterations on `P̃ + δI`, `δ = 1e-8 · max P̃ᵢᵢ`,
 //! which converge to an optimum (the one nearest the origin along `P`'s null
-//! space); steps that stop shrinking mean the problem is unbounded. A `P`
+//! space); iterates running off to infinity mean the problem is unbounded.
+//! Steps that repeat while their residual is within the optimality check's
+//! tolerance are a drift along a flat direction of `P̃` whose slope is
+//! within that tolerance, and end the iterations: such a drift would run all
+//! 200 steps for a relative cost change of about 1e-7 while `x` grows along
+//! the flat direction (a PR2 arm near its wrist singularity). A `P`
 //! that is not PSD was refused by [`QpProblem::new`] or fails to factor here
 //! (a stage's level QP, refreshed in place, is PSD by construction).
 //!
@@ -65,6 +70,12 @@ const KKT_TOLERANCE: f64 = 1e-6;
 /// The proximal iterations stop when a step moves the cost by less than
 /// this, relative to the stationarity terms.
 const PROXIMAL_STOP: f64 = 1e-9;
+
+/// A drifting proximal iteration (the same step again and again along a
+/// flat direction of `P̃`) stops once its residual `δ·‖x − x_k‖` is this
+/// fraction of the terms: half of [`KKT_TOLERANCE`], so the answer passes
+/// the optimality check.
+const DRIFT_STOP: f64 = 5e-7;
 
 /// Primal feasibility and complementarity, relative to a row's terms: the
 /// active set skips a violated side that the active rows already imply to
@@ -257,11 +268,13 @@ fn reserve<T>(v: &mut Vec<T>, capacity: usize) {
     v.reserve(capacity.saturating_sub(v.len()));
 }
 
-/// The proximal iterations' previous iterate and linear cost.
+/// The proximal iterations' previous iterate, linear cost, and last two steps.
 #[derive(Debug, Clone)]
 struct Proximal {
     x: DVector<f64>,
     linear: DVector<f64>,
+    step: DVector<f64>,
+    last_step: DVector<f64>,
 }
 
 impl Default for Proximal {
@@ -269,6 +282,8 @@ impl Default for Proximal {
         Self {
             x: DVector::zeros(0),
             linear: DVector::zeros(0),
+            step: DVector::zeros(0),
+            last_step: DVector::zeros(0),
         }
     }
 }
@@ -678,7 +693,13 @@ impl Dense {
         start: Instant,
     ) -> Result<(u32, QpStatus), SolveError> {
         let n = qp.n();
-        for v in [&mut self.prox.x, &mut self.prox.linear] {
+        let prox = &mut self.prox;
+        for v in [
+            &mut prox.x,
+            &mut prox.linear,
+            &mut prox.step,
+            &mut prox.last_step,
+        ] {
             if v.len() != n {
                 *v = DVector::zeros(n);
             }
@@ -686,7 +707,7 @@ impl Dense {
         self.prox.x.as_mut_slice().fill(0.0);
         let mut iterations = 0;
         let mut converged = false;
-        for _ in 0..PROXIMAL_STEPS {
+        for k in 0..PROXIMAL_STEPS {
             self.prox.linear.copy_from(&self.scaled.q);
             self.prox.linear.axpy(-damping, &self.prox.x, 1.0);
             let linear = std::mem::replace(&mut self.prox.linear, DVector::zeros(0));
@@ -695,9 +716,32 @@ impl Dense {
             iterations += result?;
             // The new iterate is in self.ws.x, the last one in self.prox.x.
             let next = &self.ws.x;
-            let step = (next.as_slice().iter())
-                .zip(self.prox.x.as_slice())
-                .fold(0.0, |w: f64, (a, b)| w.max((a - b).abs()));
+            let Proximal {
+                x: last,
+                step: d,
+                last_step: last_d,
+                ..
+            } = &mut self.prox;
+            for (d, (a, b)) in d
+                .as_mut_slice()
+                .iter_mut()
+                .zip(next.iter().zip(last.iter()))
+            {
+                *d = a - b;
+            }
+            let step = amax(d);
+            // Nearly the same step twice (to a tenth): a contraction
+            // δ/(λ + δ) above 0.9 leaves only curvatures λ below δ/10
+            // (1e-9 of P̃'s scale, numerically flat), so x is drifting along
+            // a flat direction of P̃ whose slope, δ·‖x − x_k‖ (the whole
+            // stationarity residual), is what rounding left in q̃: an optimal
+            // x as far as the optimality check can tell, and one that would
+            // otherwise drift for every step left (200 on a PR2 arm near its
+            // wrist singularity).
+            let repeats = k > 0
+                && (d.as_slice().iter().zip(last_d.as_slice()))
+                    .all(|(a, b)| (a - b).abs() <= 0.1 * step);
+            std::mem::swap(d, last_d);
             // P̃x for the convergence test below.
             self.scaled.p.mul_to(next, &mut self.ws.px);
             std::mem::swap(&mut self.prox.x, &mut self.ws.x);
@@ -713,7 +757,8 @@ impl Dense {
             // when what the proximal term leaves in the stationarity,
             // δ·‖x − x_k‖, is far below the optimality check's tolerance.
             let terms = amax(&self.scaled.q).max(amax(&self.ws.px));
-            if step <= 1e-10 * amax(x) || damping * step <= PROXIMAL_STOP * terms {
+            let drift = repeats && damping * step <= DRIFT_STOP * terms;
+            if step <= 1e-10 * amax(x) || damping * step <= PROXIMAL_STOP * terms || drift {
                 converged = true;
                 break;
             }

@@ -100,6 +100,33 @@ fn kkt_errors(qp: &QpProblem, x: &DVector<f64>) -> (f64, f64, f64) {
     (primal, stationarity, dual)
 }
 
+/// A level of slacks alone near a singularity: `P = diag(1, 0)`, and along
+/// the flat `x₂` a slope of 1e-8 of the terms, inside the optimality
+/// tolerance, with the bounds far off. The proximal iterations take the same
+/// step along `x₂` again and again (the slope over `δ`); they stop as soon
+/// as the steps repeat, at an answer that passes the optimality conditions,
+/// instead of drifting for all their steps (`almost_solved` after 200
+/// iterations, `x₂` at −200, before).
+#[test]
+fn a_drift_along_a_flat_direction_ends_the_proximal_iterations_at_an_optimum() {
+    let problem = qp(
+        DMatrix::from_diagonal(&DVector::from_row_slice(&[1.0, 0.0])),
+        &[-1.0, 1e-8],
+        DMatrix::identity(2, 2),
+        &[-1e4, -1e4],
+        &[1e4, 1e4],
+    );
+    let mut dense = Backend::Dense.solver().unwrap();
+    let answer = dense.solve(&problem).unwrap();
+    assert_eq!(answer.status, QpStatus::Solved);
+    assert!(answer.iterations <= 10, "{} iterations", answer.iterations);
+    assert!((answer.x[0] - 1.0).abs() < 1e-9, "x₁ = {}", answer.x[0]);
+    assert!(answer.x[1].abs() < 10.0, "x₂ drifted to {}", answer.x[1]);
+    let (primal, stationarity, dual) = kkt_errors(&problem, &answer.x);
+    assert!(primal <= 0.0 && dual <= 0.0, "{primal:e} {dual:e}");
+    assert!(stationarity < 1e-6, "stationarity {stationarity:e}");
+}
+
 /// The three families of the issue: `P` with condition numbers 1e6..1e14,
 /// rows and columns scaled by 1e-6..1e6, and nearly parallel rows; with the
 /// well-scaled problem the KKT conditions are checked on (the same but for
