@@ -321,16 +321,25 @@ fn add_gram(
     nonzero.clear();
     nonzero.extend((0..k).filter(|&j| column(j).iter().any(|&v| v != 0.0)));
     let p = p.as_mut_slice();
-    for &j in nonzero.iter() {
-        for &i in nonzero.iter() {
-            p[j * n + i] += alpha * dot(column(i), column(j));
+    // (GᵀG)ᵢⱼ and (GᵀG)ⱼᵢ are the same products summed in the same order:
+    // one dot for both.
+    for (t, &j) in nonzero.iter().enumerate() {
+        for &i in &nonzero[..t] {
+            let v = alpha * dot(column(i), column(j));
+            p[j * n + i] += v;
+            p[i * n + j] += v;
         }
+        p[j * n + j] += alpha * dot(column(j), column(j));
     }
 }
 
 /// `aᵀb` summed in the order of nalgebra's `dot` (eight running sums, then
 /// the rest), so results equal nalgebra's products to the bit.
 fn dot(a: &[f64], b: &[f64]) -> f64 {
+    if a.len() < 8 {
+        // No running sum is used: 0 plus the products, in order.
+        return a.iter().zip(b).fold(0.0, |sum, (x, y)| sum + x * y);
+    }
     let mut acc = [0.0; 8];
     let (a8, b8) = (a.chunks_exact(8), b.chunks_exact(8));
     let (a_rest, b_rest) = (a8.remainder(), b8.remainder());
