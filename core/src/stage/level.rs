@@ -218,8 +218,22 @@ impl StageQp {
                     q.rows_mut(0, k).copy_from(&self.linear);
                 }
             }
+            let m = a.nrows();
+            // Rows of A written through its column-major slice.
+            let copy_row = |a: &mut DMatrix<f64>, to: usize, from: &DMatrix<f64>, r: usize| {
+                let (a, from_rows) = (a.as_mut_slice(), from.nrows());
+                for (j, v) in from
+                    .as_slice()
+                    .iter()
+                    .skip(r)
+                    .step_by(from_rows)
+                    .enumerate()
+                {
+                    a[j * m + to] = *v;
+                }
+            };
             for (i, &(lo, hi)) in self.bounds.iter().enumerate() {
-                a.view_mut((i, 0), (1, k)).copy_from(&basis.row(i));
+                copy_row(a, i, basis, i);
                 let (lo, hi) = (lo - offset[i], hi - offset[i]);
                 l[i] = lo - band(lo);
                 u[i] = hi + band(hi);
@@ -262,7 +276,7 @@ impl StageQp {
                     continue;
                 }
                 for r in 0..dim {
-                    a.view_mut((row, 0), (1, k)).copy_from(&gn.row(r));
+                    copy_row(a, row, gn, r);
                     if let Role::SlackRows(w) = role {
                         a[(row, slack_at)] = 1.0;
                         p[(slack_at, slack_at)] = 2.0 * w;
@@ -289,15 +303,17 @@ impl StageQp {
 /// `mul_to` hands products with every dimension above 5 to matrixmultiply,
 /// which allocates packing buffers at each call.)
 fn mul_into(a: &DMatrix<f64>, b: &DMatrix<f64>, out: &mut DMatrix<f64>) {
-    out.as_mut_slice().fill(0.0);
-    let k = b.ncols();
-    for (l, column) in a.column_iter().enumerate() {
-        for (i, &a_il) in column.iter().enumerate() {
+    let (rows, inner, k) = (a.nrows(), a.ncols(), b.ncols());
+    let (a, b, out) = (a.as_slice(), b.as_slice(), out.as_mut_slice());
+    out.fill(0.0);
+    // Column-major slices: a[(i, l)] = a[l·rows + i], b[(l, j)] = b[j·inner + l].
+    for l in 0..inner {
+        for (i, &a_il) in a[l * rows..(l + 1) * rows].iter().enumerate() {
             if a_il == 0.0 {
                 continue;
             }
             for j in 0..k {
-                out[(i, j)] += a_il * b[(l, j)];
+                out[j * rows + i] += a_il * b[j * inner + l];
             }
         }
     }
