@@ -542,6 +542,23 @@ impl Scaled {
     }
 }
 
+impl Scaled {
+    /// `ax = a x` for `a` the equilibrated `Ã` or the problem's own `A`
+    /// (their zeros are the same), over the nonzero entries found by
+    /// [`equilibrate`](Self::equilibrate): the sums of nalgebra's `gemv`
+    /// (column after column) without their zero terms.
+    fn a_mul(&self, a: &DMatrix<f64>, x: &DVector<f64>, ax: &mut DVector<f64>) {
+        let (m, a, ax) = (a.nrows(), a.as_slice(), ax.as_mut_slice());
+        ax.fill(0.0);
+        for (j, &(_, _, from, to)) in self.columns.iter().enumerate() {
+            let xj = x[j];
+            for &r in &self.nonzero_a[from..to] {
+                ax[r] += a[j * m + r] * xj;
+            }
+        }
+    }
+}
+
 /// The QP being solved with what every step reuses: its equilibrated data,
 /// the damping `δ` added to `P̃`, the Cholesky factor of `P̃ + δI`, the norms
 /// of `Ã`'s rows, and when the solve must end.
@@ -636,7 +653,7 @@ impl QpSolver for Dense {
         }
         out.x.copy_from(x);
         out.x.component_mul_assign(&self.scaled.d);
-        let violation = violation(qp.a(), qp.l(), qp.u(), &out.x, &mut ws.ax);
+        let violation = violation(&self.scaled, qp, &out.x, &mut ws.ax);
         if violation.is_nan() || violation > 1e-7 * (1.0 + amax(&out.x)) {
             return Err(failed(format!(
                 "lost feasibility (violation {violation:e}) on an ill-conditioned problem"
@@ -1376,7 +1393,7 @@ fn most_violated(
 ) -> Option<Active> {
     let (a, l, u) = (&system.data.a, &system.data.l, &system.data.u);
     let x_norm = x.norm();
-    a.mul_to(x, ax);
+    system.data.a_mul(a, x, ax);
     let mut worst: Option<(f64, Active)> = None;
     for r in 0..a.nrows() {
         if l[r] == u[r] {
@@ -1411,16 +1428,11 @@ fn objective(p: &DMatrix<f64>, q: &DVector<f64>, x: &DVector<f64>, px: &mut DVec
     0.5 * x.dot(px) + q.dot(x)
 }
 
-/// [`QpProblem::violation`] with a buffer for `Ax` (`m`).
-fn violation(
-    a: &DMatrix<f64>,
-    l: &DVector<f64>,
-    u: &DVector<f64>,
-    x: &DVector<f64>,
-    ax: &mut DVector<f64>,
-) -> f64 {
-    a.mul_to(x, ax);
-    (0..a.nrows())
+/// [`QpProblem::violation`] of `x` with a buffer for `Ax` (`m`), over `A`'s nonzeros.
+fn violation(data: &Scaled, qp: &QpProblem, x: &DVector<f64>, ax: &mut DVector<f64>) -> f64 {
+    let (l, u) = (qp.l(), qp.u());
+    data.a_mul(qp.a(), x, ax);
+    (0..qp.m())
         .map(|i| (l[i] - ax[i]).max(ax[i] - u[i]).max(0.0))
         .fold(0.0, f64::max)
 }
@@ -1492,7 +1504,7 @@ fn kkt_error(
             c.row
         ));
     }
-    a.mul_to(x, ax);
+    data.a_mul(a, x, ax);
     let x_max = amax(x);
     // A row's terms: its own size times x's, or its bound.
     let scale = |r: usize, bound: f64| (data.norm_e[r] * x_max).max(bound.abs());
