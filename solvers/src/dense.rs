@@ -471,12 +471,23 @@ impl Scaled {
                 } else {
                     let dj = step_d[j];
                     let (p_from, p_to, a_from, a_to) = columns[j];
-                    for &i in &nonzero_p[p_from..p_to] {
-                        let v = &mut pc[i];
-                        *v *= step_d[i] * dj;
-                        let x = v.abs();
-                        if x > norm {
-                            norm = x;
+                    if p_to - p_from == n {
+                        // A dense column (a Gram matrix's): straight through.
+                        for (v, &di) in pc.iter_mut().zip(step_d.iter()) {
+                            *v *= di * dj;
+                            let x = v.abs();
+                            if x > norm {
+                                norm = x;
+                            }
+                        }
+                    } else {
+                        for &i in &nonzero_p[p_from..p_to] {
+                            let v = &mut pc[i];
+                            *v *= step_d[i] * dj;
+                            let x = v.abs();
+                            if x > norm {
+                                norm = x;
+                            }
                         }
                     }
                     for &r in &nonzero_a[a_from..a_to] {
