@@ -29,11 +29,12 @@
 //! solved by proximal-point iterations on `P̃ + δI`, `δ = 1e-8 · max P̃ᵢᵢ`,
 //! which converge to an optimum (the one nearest the origin along `P`'s null
 //! space); iterates running off to infinity mean the problem is unbounded.
-//! Steps that repeat while their residual is within the optimality check's
-//! tolerance are a drift along a flat direction of `P̃` whose slope is
-//! within that tolerance, and end the iterations: such a drift would run all
-//! 200 steps for a relative cost change of about 1e-7 while `x` grows along
-//! the flat direction (a PR2 arm near its wrist singularity). A `P`
+//! Steps that repeat are a drift along a flat direction of `P̃`: with a
+//! residual within the optimality check's tolerance they end the iterations
+//! (such a drift would run all 200 steps for a relative cost change of
+//! about 1e-7 while `x` grows along the flat direction: a PR2 arm near its
+//! wrist singularity); with a larger one the iterate goes straight to the
+//! first row that would stop the drift. A `P`
 //! that is not PSD was refused by [`QpProblem::new`] or fails to factor here
 //! (a stage's level QP, refreshed in place, is PSD by construction).
 //!
@@ -268,13 +269,15 @@ fn reserve<T>(v: &mut Vec<T>, capacity: usize) {
     v.reserve(capacity.saturating_sub(v.len()));
 }
 
-/// The proximal iterations' previous iterate, linear cost, and last two steps.
+/// The proximal iterations' previous iterate, linear cost, last two steps
+/// (`n` each) and `Ã·step` (`m`).
 #[derive(Debug, Clone)]
 struct Proximal {
     x: DVector<f64>,
     linear: DVector<f64>,
     step: DVector<f64>,
     last_step: DVector<f64>,
+    a_step: DVector<f64>,
 }
 
 impl Default for Proximal {
@@ -284,6 +287,7 @@ impl Default for Proximal {
             linear: DVector::zeros(0),
             step: DVector::zeros(0),
             last_step: DVector::zeros(0),
+            a_step: DVector::zeros(0),
         }
     }
 }
@@ -570,6 +574,38 @@ impl Scaled {
     }
 }
 
+impl Scaled {
+    /// How far `x + t·d`, `t ≥ 0`, goes before it reaches a row of `Ã` not in
+    /// `active` (`None` when none stops it; a row `d` runs along, to 1e-9 of
+    /// the row's and the step's size, is not one), with `Ãx` and `Ãd` left in
+    /// the buffers.
+    fn blocking(
+        &self,
+        x: &DVector<f64>,
+        d: &DVector<f64>,
+        active: &[Active],
+        ax: &mut DVector<f64>,
+        ad: &mut DVector<f64>,
+    ) -> Option<f64> {
+        self.a_mul(&self.a, x, ax);
+        self.a_mul(&self.a, d, ad);
+        let d_size = amax(d);
+        let mut nearest: Option<f64> = None;
+        for r in 0..self.a.nrows() {
+            let along = ad[r];
+            if along.abs() <= 1e-9 * self.norm_e[r] * d_size || active.iter().any(|c| c.row == r) {
+                continue;
+            }
+            let bound = if along > 0.0 { self.u[r] } else { self.l[r] };
+            if bound.is_finite() {
+                let t = ((bound - ax[r]) / along).max(0.0);
+                nearest = Some(nearest.map_or(t, |s: f64| s.min(t)));
+            }
+        }
+        nearest
+    }
+}
+
 /// The QP being solved with what every step reuses: its equilibrated data,
 /// the damping `δ` added to `P̃`, the Cholesky factor of `P̃ + δI`, the norms
 /// of `Ã`'s rows, and when the solve must end.
@@ -720,16 +756,17 @@ impl Dense {
         damping: f64,
         start: Instant,
     ) -> Result<(u32, QpStatus), SolveError> {
-        let n = qp.n();
+        let (n, m) = (qp.n(), qp.m());
         let prox = &mut self.prox;
-        for v in [
-            &mut prox.x,
-            &mut prox.linear,
-            &mut prox.step,
-            &mut prox.last_step,
+        for (v, len) in [
+            (&mut prox.x, n),
+            (&mut prox.linear, n),
+            (&mut prox.step, n),
+            (&mut prox.last_step, n),
+            (&mut prox.a_step, m),
         ] {
-            if v.len() != n {
-                *v = DVector::zeros(n);
+            if v.len() != len {
+                *v = DVector::zeros(len);
             }
         }
         self.prox.x.as_mut_slice().fill(0.0);
@@ -761,11 +798,10 @@ impl Dense {
             // Nearly the same step twice (to a tenth): a contraction
             // δ/(λ + δ) above 0.9 leaves only curvatures λ below δ/10
             // (1e-9 of P̃'s scale, numerically flat), so x is drifting along
-            // a flat direction of P̃ whose slope, δ·‖x − x_k‖ (the whole
-            // stationarity residual), is what rounding left in q̃: an optimal
-            // x as far as the optimality check can tell, and one that would
-            // otherwise drift for every step left (200 on a PR2 arm near its
-            // wrist singularity).
+            // a flat direction of P̃ with the slope δ·‖x − x_k‖ (the whole
+            // stationarity residual). Below DRIFT_STOP x is optimal as far
+            // as the optimality check can tell; above, the drift goes on
+            // until a row stops it.
             let repeats = k > 0
                 && (d.as_slice().iter().zip(last_d.as_slice()))
                     .all(|(a, b)| (a - b).abs() <= 0.1 * step);
@@ -789,6 +825,21 @@ impl Dense {
             if step <= 1e-10 * amax(x) || damping * step <= PROXIMAL_STOP * terms || drift {
                 converged = true;
                 break;
+            }
+            if repeats {
+                // A drift with a slope above that runs on, the same step each
+                // time, until a row stops it: go there at once (the steps
+                // would end on that row after as many active-set runs).
+                let Proximal {
+                    x,
+                    last_step: d,
+                    a_step,
+                    ..
+                } = &mut self.prox;
+                let (active, ax) = (&self.ws.active, &mut self.ws.ax);
+                if let Some(t) = self.scaled.blocking(x, d, active, ax, a_step) {
+                    x.axpy(t, d, 1.0);
+                }
             }
         }
         // Every proximal iterate is feasible; one still moving after all

@@ -127,6 +127,32 @@ fn a_drift_along_a_flat_direction_ends_the_proximal_iterations_at_an_optimum() {
     assert!(stationarity < 1e-6, "stationarity {stationarity:e}");
 }
 
+/// The same flat direction with a slope of 1e-6, above the tolerance: the
+/// iterations would take the same step 100 times until the bound at −1e4
+/// stops them (102 active-set runs before); they go to the bound at once,
+/// the exact optimum.
+#[test]
+fn a_drift_with_a_slope_goes_straight_to_the_bound_that_ends_it() {
+    let problem = qp(
+        DMatrix::from_diagonal(&DVector::from_row_slice(&[1.0, 0.0])),
+        &[-1.0, 1e-6],
+        DMatrix::identity(2, 2),
+        &[-1e4, -1e4],
+        &[1e4, 1e4],
+    );
+    let mut dense = Backend::Dense.solver().unwrap();
+    let answer = dense.solve(&problem).unwrap();
+    assert_eq!(answer.status, QpStatus::Solved);
+    assert!(answer.iterations <= 10, "{} iterations", answer.iterations);
+    assert!((answer.x[0] - 1.0).abs() < 1e-9, "x₁ = {}", answer.x[0]);
+    assert_eq!(answer.x[1], -1e4);
+    assert!(
+        (answer.objective - (-0.51)).abs() < 1e-12,
+        "{}",
+        answer.objective
+    );
+}
+
 /// The three families of the issue: `P` with condition numbers 1e6..1e14,
 /// rows and columns scaled by 1e-6..1e6, and nearly parallel rows; with the
 /// well-scaled problem the KKT conditions are checked on (the same but for
