@@ -316,12 +316,12 @@ struct Scaled {
     norm_d: Vec<f64>,
     norm_e: Vec<f64>,
     /// The rows of `P`'s and `A`'s nonzero entries, column after column,
-    /// and each column's range in them: found by the copy, swept by the
-    /// passes after it (a zero stays zero and never sets a norm; a bounds
-    /// row of `A` has one entry in `n`).
+    /// and each column's range in them (`None` for a column of `P` without
+    /// zeros): found by the copy, swept by the passes after it (a zero stays
+    /// zero and never sets a norm; a bounds row of `A` has one entry in `n`).
     nonzero_p: Vec<usize>,
     nonzero_a: Vec<usize>,
-    columns: Vec<(usize, usize, usize, usize)>,
+    columns: Vec<(Option<(usize, usize)>, usize, usize)>,
 }
 
 impl Default for Scaled {
@@ -358,14 +358,24 @@ fn ruiz_factor(norm: f64) -> f64 {
     // rounds to −⌈e/2⌉ while log2(1 + f) is inside (0, 1). Away from its ends
     // (f within 1e-10 of 0 or 1) the rounding error of `log2`, below 1e-12
     // for any exponent, cannot cross a rounding boundary, so the exponent
-    // bits give the same k as the formula without a log; at the ends, and
-    // for subnormal norms, the formula decides.
+    // bits give the same k as the formula without a log; so do they for an
+    // exact power of two (log2 of it is exact); near the ends, and for
+    // subnormal norms, the formula decides.
     let bits = norm.to_bits();
     let (biased, fraction) = ((bits >> 52) & 0x7ff, bits & ((1 << 52) - 1));
     const EDGE: u64 = 450_360; // ≈ 1e-10 · 2^52
+    let e = biased as i32 - 1023;
     let k = if biased != 0 && fraction > EDGE && fraction < (1 << 52) - EDGE {
-        let e = biased as i32 - 1023;
         -(e + 1).div_euclid(2)
+    } else if biased != 0 && fraction == 0 {
+        // norm = 2^e exactly, log2 = e: −e/2, a half rounded away from zero.
+        if e % 2 == 0 {
+            -e / 2
+        } else if e > 0 {
+            -(e + 1) / 2
+        } else {
+            (1 - e) / 2
+        }
     } else {
         // A finite norm's log2 is within ±1075, so k is an integer in ±538:
         // the conversion is exact.
@@ -452,16 +462,24 @@ impl Scaled {
                 if copy {
                     pc.copy_from_slice(&p_in[j * n..(j + 1) * n]);
                     ac.copy_from_slice(&a_in[j * m..(j + 1) * m]);
-                    let p_from = nonzero_p.len();
-                    for (i, v) in pc.iter().enumerate().filter(|(_, v)| **v != 0.0) {
-                        nonzero_p.push(i);
+                    let mut zeros = 0;
+                    for v in pc.iter() {
                         let x = v.abs();
+                        zeros += usize::from(x == 0.0);
                         if x > norm {
                             norm = x;
                         }
                     }
+                    let p_range = (zeros > 0).then(|| {
+                        let from = nonzero_p.len();
+                        nonzero_p.extend((0..n).filter(|&i| pc[i] != 0.0));
+                        (from, nonzero_p.len())
+                    });
                     let a_from = nonzero_a.len();
-                    for (r, v) in ac.iter().enumerate().filter(|(_, v)| **v != 0.0) {
+                    for (r, v) in ac.iter().enumerate() {
+                        if *v == 0.0 {
+                            continue;
+                        }
                         nonzero_a.push(r);
                         let x = v.abs();
                         if x > norm {
@@ -471,23 +489,23 @@ impl Scaled {
                             norm_e[r] = x;
                         }
                     }
-                    columns.push((p_from, nonzero_p.len(), a_from, nonzero_a.len()));
+                    columns.push((p_range, a_from, nonzero_a.len()));
                 } else {
                     let dj = step_d[j];
-                    let (p_from, p_to, a_from, a_to) = columns[j];
-                    if p_to - p_from == n {
-                        // A dense column (a Gram matrix's): straight through.
-                        for (v, &di) in pc.iter_mut().zip(step_d.iter()) {
-                            *v *= di * dj;
+                    let (p_range, a_from, a_to) = columns[j];
+                    if let Some((p_from, p_to)) = p_range {
+                        for &i in &nonzero_p[p_from..p_to] {
+                            let v = &mut pc[i];
+                            *v *= step_d[i] * dj;
                             let x = v.abs();
                             if x > norm {
                                 norm = x;
                             }
                         }
                     } else {
-                        for &i in &nonzero_p[p_from..p_to] {
-                            let v = &mut pc[i];
-                            *v *= step_d[i] * dj;
+                        // A column without zeros (a Gram matrix's): straight through.
+                        for (v, &di) in pc.iter_mut().zip(step_d.iter()) {
+                            *v *= di * dj;
                             let x = v.abs();
                             if x > norm {
                                 norm = x;
@@ -565,7 +583,7 @@ impl Scaled {
     fn a_mul(&self, a: &DMatrix<f64>, x: &DVector<f64>, ax: &mut DVector<f64>) {
         let (m, a, ax) = (a.nrows(), a.as_slice(), ax.as_mut_slice());
         ax.fill(0.0);
-        for (j, &(_, _, from, to)) in self.columns.iter().enumerate() {
+        for (j, &(_, from, to)) in self.columns.iter().enumerate() {
             let xj = x[j];
             for &r in &self.nonzero_a[from..to] {
                 ax[r] += a[j * m + r] * xj;
