@@ -321,7 +321,15 @@ struct Scaled {
     /// zero and never sets a norm; a bounds row of `A` has one entry in `n`).
     nonzero_p: Vec<usize>,
     nonzero_a: Vec<usize>,
-    columns: Vec<(Option<(usize, usize)>, usize, usize)>,
+    columns: Vec<Listed>,
+}
+
+/// Where one column's nonzero rows are in [`Scaled`]'s lists: `p` in
+/// `nonzero_p` (`None`: the column of `P` has no zero), `a` in `nonzero_a`.
+#[derive(Debug, Clone, Copy)]
+struct Listed {
+    p: Option<(usize, usize)>,
+    a: (usize, usize),
 }
 
 impl Default for Scaled {
@@ -489,10 +497,16 @@ impl Scaled {
                             norm_e[r] = x;
                         }
                     }
-                    columns.push((p_range, a_from, nonzero_a.len()));
+                    columns.push(Listed {
+                        p: p_range,
+                        a: (a_from, nonzero_a.len()),
+                    });
                 } else {
                     let dj = step_d[j];
-                    let (p_range, a_from, a_to) = columns[j];
+                    let Listed {
+                        p: p_range,
+                        a: (a_from, a_to),
+                    } = columns[j];
                     if let Some((p_from, p_to)) = p_range {
                         for &i in &nonzero_p[p_from..p_to] {
                             let v = &mut pc[i];
@@ -583,7 +597,8 @@ impl Scaled {
     fn a_mul(&self, a: &DMatrix<f64>, x: &DVector<f64>, ax: &mut DVector<f64>) {
         let (m, a, ax) = (a.nrows(), a.as_slice(), ax.as_mut_slice());
         ax.fill(0.0);
-        for (j, &(_, from, to)) in self.columns.iter().enumerate() {
+        for (j, listed) in self.columns.iter().enumerate() {
+            let (from, to) = listed.a;
             let xj = x[j];
             for &r in &self.nonzero_a[from..to] {
                 ax[r] += a[j * m + r] * xj;
