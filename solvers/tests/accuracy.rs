@@ -100,57 +100,48 @@ fn kkt_errors(qp: &QpProblem, x: &DVector<f64>) -> (f64, f64, f64) {
     (primal, stationarity, dual)
 }
 
-/// A level of slacks alone near a singularity: `P = diag(1, 0)`, and along
-/// the flat `x₂` a slope of 1e-8 of the terms, inside the optimality
-/// tolerance, with the bounds far off. The proximal iterations take the same
-/// step along `x₂` again and again (the slope over `δ`); they stop as soon
-/// as the steps repeat, at an answer that passes the optimality conditions,
-/// instead of drifting for all their steps (`almost_solved` after 200
-/// iterations, `x₂` at −200, before).
-#[test]
-fn a_drift_along_a_flat_direction_ends_the_proximal_iterations_at_an_optimum() {
+/// `min ½x₁² − x₁ + slope·x₂` within ±1e4: a level of slacks alone near a
+/// singularity, `P = diag(1, 0)`, with a slope along the flat `x₂`, solved
+/// by the dense backend; the answer's status, iterations and `x₁ = 1` are
+/// checked here.
+fn flat_direction(slope: f64) -> (QpProblem, QpSolution) {
     let problem = qp(
         DMatrix::from_diagonal(&DVector::from_row_slice(&[1.0, 0.0])),
-        &[-1.0, 1e-8],
+        &[-1.0, slope],
         DMatrix::identity(2, 2),
         &[-1e4, -1e4],
         &[1e4, 1e4],
     );
-    let mut dense = Backend::Dense.solver().unwrap();
-    let answer = dense.solve(&problem).unwrap();
+    let answer = Backend::Dense.solver().unwrap().solve(&problem).unwrap();
     assert_eq!(answer.status, QpStatus::Solved);
     assert!(answer.iterations <= 10, "{} iterations", answer.iterations);
     assert!((answer.x[0] - 1.0).abs() < 1e-9, "x₁ = {}", answer.x[0]);
+    (problem, answer)
+}
+
+/// A slope of 1e-8 of the terms, inside the optimality tolerance. The
+/// proximal iterations take the same step along `x₂` again and again (the
+/// slope over `δ`); they stop as soon as the steps repeat, at an answer
+/// that passes the optimality conditions, instead of drifting for all
+/// their steps (`almost_solved` after 200 iterations, `x₂` at −200, before).
+#[test]
+fn a_drift_along_a_flat_direction_ends_the_proximal_iterations_at_an_optimum() {
+    let (problem, answer) = flat_direction(1e-8);
     assert!(answer.x[1].abs() < 10.0, "x₂ drifted to {}", answer.x[1]);
     let (primal, stationarity, dual) = kkt_errors(&problem, &answer.x);
     assert!(primal <= 0.0 && dual <= 0.0, "{primal:e} {dual:e}");
     assert!(stationarity < 1e-6, "stationarity {stationarity:e}");
 }
 
-/// The same flat direction with a slope of 1e-6, above the tolerance: the
-/// iterations would take the same step 100 times until the bound at −1e4
-/// stops them (102 active-set runs before); they go to the bound at once,
-/// the exact optimum.
+/// A slope of 1e-6, above the tolerance: the iterations would take the
+/// same step 100 times until the bound at −1e4 stops them (102 active-set
+/// runs before); they go to the bound at once, the exact optimum.
 #[test]
 fn a_drift_with_a_slope_goes_straight_to_the_bound_that_ends_it() {
-    let problem = qp(
-        DMatrix::from_diagonal(&DVector::from_row_slice(&[1.0, 0.0])),
-        &[-1.0, 1e-6],
-        DMatrix::identity(2, 2),
-        &[-1e4, -1e4],
-        &[1e4, 1e4],
-    );
-    let mut dense = Backend::Dense.solver().unwrap();
-    let answer = dense.solve(&problem).unwrap();
-    assert_eq!(answer.status, QpStatus::Solved);
-    assert!(answer.iterations <= 10, "{} iterations", answer.iterations);
-    assert!((answer.x[0] - 1.0).abs() < 1e-9, "x₁ = {}", answer.x[0]);
+    let (_, answer) = flat_direction(1e-6);
     assert_eq!(answer.x[1], -1e4);
-    assert!(
-        (answer.objective - (-0.51)).abs() < 1e-12,
-        "{}",
-        answer.objective
-    );
+    let gap = (answer.objective - (-0.51)).abs();
+    assert!(gap < 1e-12, "objective {}", answer.objective);
 }
 
 /// The three families of the issue: `P` with condition numbers 1e6..1e14,
