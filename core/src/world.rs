@@ -316,13 +316,15 @@ impl World {
         reference: LinkId,
         out: &mut Matrix6xX<f64>,
     ) -> Result<(), KinematicsError> {
+        let dof = self.state.tree().dof();
         if out.ncols() != self.width() {
             *out = Matrix6xX::zeros(self.width());
         } else {
-            // A slice fill: nalgebra's `fill` walks a strided iterator.
-            out.as_mut_slice().fill(0.0);
+            // The columns past the robot's (`jacobian_columns` below zeroes
+            // the robot's own), as a slice: nalgebra's `fill` walks a strided
+            // iterator.
+            out.as_mut_slice()[6 * dof..].fill(0.0);
         }
-        let dof = self.state.tree().dof();
         let (link, point) = match *frame {
             Frame::Link { link, .. } => (link, self.pose(frame, reference)?.translation),
             Frame::VirtualTip { chain } => {

@@ -32,8 +32,8 @@
 //! Steps that repeat are a drift along a flat direction of `P̃`: with a
 //! residual within the optimality check's tolerance they end the iterations
 //! (such a drift would run all 200 steps for a relative cost change of
-//! about 1e-7 while `x` grows along the flat direction: a PR2 arm near its
-//! wrist singularity); with a larger one the iterate goes straight to the
+//! about 1e-7 while `x` grows along the flat direction: the PR2 arms'
+//! self-motion, which their tasks do not see); with a larger one the iterate goes straight to the
 //! first row that would stop the drift. A `P`
 //! that is not PSD was refused by [`QpProblem::new`] or fails to factor here
 //! (a stage's level QP, refreshed in place, is PSD by construction).
@@ -444,8 +444,8 @@ impl Scaled {
         self.step_d.fill(1.0);
         self.step_e.fill(1.0);
         let (mut copy, mut last_sweep) = (true, false);
-        // Column-major slices: column j of P̃ and Ã is contiguous, so a sweep
-        // runs without index arithmetic or bounds checks per entry.
+        // Column-major slices: column j of P̃ and Ã is contiguous; after the
+        // copy a sweep visits only the entries it listed as nonzero.
         let (p_in, a_in) = (qp.p().as_slice(), qp.a().as_slice());
         for pass in 0..=RUIZ_PASSES {
             let Self {
@@ -587,9 +587,7 @@ impl Scaled {
             }
         }
     }
-}
 
-impl Scaled {
     /// `ax = a x` for `a` the equilibrated `Ã` or the problem's own `A`
     /// (their zeros are the same), over the nonzero entries found by
     /// [`equilibrate`](Self::equilibrate): the sums of nalgebra's `gemv`
@@ -605,9 +603,26 @@ impl Scaled {
             }
         }
     }
-}
 
-impl Scaled {
+    /// The 2-norms of `Ã`'s rows into `norms`, summed column by column in
+    /// the order of nalgebra's `row(r).norm()`, over the nonzero entries
+    /// (a zero adds an exact zero).
+    fn row_norms_into(&self, norms: &mut Vec<f64>) {
+        let (m, a) = (self.a.nrows(), self.a.as_slice());
+        norms.clear();
+        norms.resize(m, 0.0);
+        for (j, listed) in self.columns.iter().enumerate() {
+            let (from, to) = listed.a;
+            for &r in &self.nonzero_a[from..to] {
+                let v = a[j * m + r];
+                norms[r] += v * v;
+            }
+        }
+        for w in norms.iter_mut() {
+            *w = w.sqrt();
+        }
+    }
+
     /// How far `x + t·d`, `t ≥ 0`, goes before it reaches a row of `Ã` not in
     /// `active` (`None` when none stops it; a row `d` runs along, to 1e-9 of
     /// the row's and the step's size, is not one), with `Ãx` and `Ãd` left in
@@ -696,19 +711,7 @@ impl QpSolver for Dense {
         self.scaled.equilibrate(qp);
         let damping = factor(&self.scaled.p, &mut self.ws.chol)
             .ok_or_else(|| failed("P could not be factored".into()))?;
-        // ‖Ãᵣ‖ summed column by column (contiguous), in the order of
-        // nalgebra's `row(r).norm()`.
-        let norms = &mut self.ws.row_norms;
-        norms.clear();
-        norms.resize(m, 0.0);
-        for column in self.scaled.a.as_slice().chunks_exact(m.max(1)) {
-            for (w, v) in norms.iter_mut().zip(column) {
-                *w += v * v;
-            }
-        }
-        for w in norms.iter_mut() {
-            *w = w.sqrt();
-        }
+        self.scaled.row_norms_into(&mut self.ws.row_norms);
         let (iterations, status, proximal) = if damping == 0.0 {
             let it = self.active_set(qp, damping, None, start)?;
             (it, QpStatus::Solved, false)
@@ -1655,7 +1658,7 @@ mod tests {
     }
 
     #[test]
-    fn the_ruiz_factor_from_exponent_bits_is_the_formula_s() {
+    fn the_ruiz_factor_from_exponent_bits_equals_the_formula() {
         let subnormal = [5e-324, 1e-320, f64::MIN_POSITIVE / 3.0];
         let mut norms = vec![0.0, f64::MAX, f64::INFINITY, f64::NAN];
         norms.extend(subnormal);

@@ -100,8 +100,8 @@ fn kkt_errors(qp: &QpProblem, x: &DVector<f64>) -> (f64, f64, f64) {
     (primal, stationarity, dual)
 }
 
-/// `min ½x₁² − x₁ + slope·x₂` within ±1e4: a level of slacks alone near a
-/// singularity, `P = diag(1, 0)`, with a slope along the flat `x₂`, solved
+/// `min ½x₁² − x₁ + slope·x₂` within ±1e4: a level of slacks alone with a
+/// flat direction, `P = diag(1, 0)`, and a slope along the flat `x₂`, solved
 /// by the dense backend; the answer's status, iterations and `x₁ = 1` are
 /// checked here.
 fn flat_direction(slope: f64) -> (QpProblem, QpSolution) {

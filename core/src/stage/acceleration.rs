@@ -66,7 +66,7 @@ impl Acceleration {
         (&self.max, self.period)
     }
 
-    /// The previous command of decision variable `j`.
+    /// The previous command, per decision variable, to be written.
     pub(super) fn previous_mut(&mut self) -> &mut [f64] {
         &mut self.previous
     }
