@@ -1,4 +1,8 @@
-"""Python versions of the Rust example tasks, shared by the tests and examples."""
+"""Python versions of the Rust example tasks, for the tests.
+
+`python/examples/custom_task.py` keeps its own copy of `FrameDistance`, so
+that the example reads (and runs) on its own; `test_custom_task.py` checks
+this one against the Rust task."""
 
 import numpy as np
 
