@@ -315,6 +315,9 @@ struct Scaled {
     /// the data as left).
     norm_d: Vec<f64>,
     norm_e: Vec<f64>,
+    /// The part of `P̃`'s columns in `norm_d`: a pass whose column factors
+    /// are all 1 leaves `P̃` as it was, and its sweep skips `P̃`.
+    norm_p: Vec<f64>,
     /// The rows of `P`'s and `A`'s nonzero entries, column after column,
     /// and each column's range in them (`None` for a column of `P` without
     /// zeros): found by the copy, swept by the passes after it (a zero stays
@@ -348,6 +351,7 @@ impl Default for Scaled {
             last_e: Vec::new(),
             norm_d: Vec::new(),
             norm_e: Vec::new(),
+            norm_p: Vec::new(),
             nonzero_p: Vec::new(),
             nonzero_a: Vec::new(),
             columns: Vec::new(),
@@ -423,6 +427,7 @@ impl Scaled {
         for (v, len) in [
             (&mut self.step_d, n),
             (&mut self.norm_d, n),
+            (&mut self.norm_p, n),
             (&mut self.last_d, n),
             (&mut self.step_e, m),
             (&mut self.norm_e, m),
@@ -455,12 +460,15 @@ impl Scaled {
                 step_e,
                 norm_d,
                 norm_e,
+                norm_p,
                 nonzero_p,
                 nonzero_a,
                 columns,
                 ..
             } = self;
             let (p, a) = (p.as_mut_slice(), a.as_mut_slice());
+            // Factors of 1 on every column leave P̃ unchanged (D̃ P̃ D̃ = P̃).
+            let sweep_p = step_d.iter().any(|&f| f != 1.0);
             norm_e.fill(0.0);
             for j in 0..n {
                 let (pc, ac) = (&mut p[j * n..(j + 1) * n], &mut a[j * m..(j + 1) * m]);
@@ -478,6 +486,7 @@ impl Scaled {
                             norm = x;
                         }
                     }
+                    norm_p[j] = norm;
                     let p_range = (zeros > 0).then(|| {
                         let from = nonzero_p.len();
                         nonzero_p.extend((0..n).filter(|&i| pc[i] != 0.0));
@@ -507,7 +516,9 @@ impl Scaled {
                         p: p_range,
                         a: (a_from, a_to),
                     } = columns[j];
-                    if let Some((p_from, p_to)) = p_range {
+                    if !sweep_p {
+                        norm = norm_p[j];
+                    } else if let Some((p_from, p_to)) = p_range {
                         for &i in &nonzero_p[p_from..p_to] {
                             let v = &mut pc[i];
                             *v *= step_d[i] * dj;
@@ -526,6 +537,7 @@ impl Scaled {
                             }
                         }
                     }
+                    norm_p[j] = norm;
                     for &r in &nonzero_a[a_from..a_to] {
                         let v = &mut ac[r];
                         *v *= step_e[r] * dj;
@@ -1499,7 +1511,9 @@ fn most_violated(
         }
         let ax = ax[r];
         for (sign, bound, violation) in [(1.0, l[r], l[r] - ax), (-1.0, u[r], ax - u[r])] {
-            if !(bound.is_finite() && worst.map_or(true, |(w, _)| violation > w)) {
+            // A side met (violation ≤ 0) is below any threshold `tol · scale ≥ 0`.
+            let candidate = violation > 0.0 || tol < 0.0;
+            if !(candidate && bound.is_finite() && worst.map_or(true, |(w, _)| violation > w)) {
                 continue;
             }
             let is_active =
