@@ -1217,10 +1217,11 @@ fn factor(p: &DMatrix<f64>, chol: &mut DMatrix<f64>) -> Option<f64> {
     }
     let amax = (0..n).fold(0.0, |w: f64, i| w.max(p[(i, i)].abs()));
     let delta = DAMPING * amax.max(1.0);
-    for j in 0..n {
-        for i in 0..n {
+    let columns = chol.as_mut_slice().chunks_exact_mut(n.max(1));
+    for (j, (to, from)) in columns.zip(p.as_slice().chunks_exact(n.max(1))).enumerate() {
+        for (i, (c, &v)) in to.iter_mut().zip(from).enumerate() {
             // As `P + I·δ`: δ on the diagonal, +0 elsewhere.
-            chol[(i, j)] = p[(i, j)] + if i == j { delta } else { 0.0 };
+            *c = v + if i == j { delta } else { 0.0 };
         }
     }
     cholesky_in_place(chol).then_some(delta)
@@ -1584,22 +1585,29 @@ fn kkt_error(
     residual.copy_from(px);
     *residual += q;
     *residual -= &*aty;
+    let stationarity = amax(residual);
     // The residual must be small against the sums' values, or at rounding
     // level (ROUNDING) against their terms before they cancel,
-    // max_j Σ|P̃ⱼₖx̃ₖ| + |q̃ⱼ| + Σ|ãᵣⱼỹᵣ| (an optimum x ≈ 0 of a q ≈ 1e-13).
-    let mut terms_size: f64 = 0.0;
-    for j in 0..x.len() {
-        let mut terms = q[j].abs();
-        for k in 0..x.len() {
-            terms += (p[(j, k)] * x[k]).abs();
-        }
-        for (c, &mu) in active.iter().zip(multipliers) {
-            terms += (mu * a[(c.row, j)]).abs();
-        }
-        terms_size = terms_size.max(terms);
+    // max_j Σ|P̃ⱼₖx̃ₖ| + |q̃ⱼ| + Σ|ãᵣⱼỹᵣ| (an optimum x ≈ 0 of a q ≈ 1e-13),
+    // each row's sum taken in that order, column by column of P̃ and Ã
+    // into the residual's buffer.
+    let n = x.len();
+    let terms = residual.as_mut_slice();
+    for (t, v) in terms.iter_mut().zip(q.as_slice()) {
+        *t = v.abs();
     }
+    for (column, &xk) in p.as_slice().chunks_exact(n.max(1)).zip(x.as_slice()) {
+        for (t, v) in terms.iter_mut().zip(column) {
+            *t += (v * xk).abs();
+        }
+    }
+    for (c, &mu) in active.iter().zip(multipliers) {
+        for (j, t) in terms.iter_mut().enumerate() {
+            *t += (mu * a[(c.row, j)]).abs();
+        }
+    }
+    let terms_size = terms.iter().fold(0.0, |w: f64, &t| w.max(t));
     let size = (amax(px).max(amax(q)).max(amax(aty)) * tol).max(terms_size * ROUNDING) / tol;
-    let stationarity = amax(residual);
     if !at_most(stationarity, tol * size) {
         return Some(format!(
             "stationarity residual {stationarity:.1e} against terms of size {size:.1e}"

@@ -427,17 +427,23 @@ impl Stage {
         let h = work.h.as_slice();
         // Row `ci` of the column-major `H`: every width-th entry from ci.
         let h_row = |ci: usize| h[ci..].iter().step_by(width);
-        for (i, &ci) in self.columns.iter().enumerate() {
-            for (j, &cj) in self.columns.iter().enumerate() {
-                built.hessian[(i, j)] = h[cj * width + ci];
+        // Column j of the stage's Hessian: the stage's rows of H's column cj.
+        let columns = built.hessian.as_mut_slice().chunks_exact_mut(n.max(1));
+        for (to, &cj) in columns.zip(&self.columns) {
+            let from = &h[cj * width..(cj + 1) * width];
+            for (t, &ci) in to.iter_mut().zip(&self.columns) {
+                *t = from[ci];
             }
+        }
+        for (i, &ci) in self.columns.iter().enumerate() {
             let shift: f64 = h_row(ci).zip(outside).map(|(h, k)| h * k).sum();
             built.linear[i] = work.g[ci] + shift;
         }
         // As for the tasks: a non-finite `H` entry leaves `linear` non-finite.
-        let rows_finite = |k: usize| h_row(k).all(|v| v.is_finite());
+        // The stage's rows of H, column after column.
+        let rows_finite = |column: &[f64]| self.columns.iter().all(|&c| column[c].is_finite());
         if !(built.linear.as_slice().iter().all(|v| v.is_finite())
-            && self.columns.iter().all(|&c| rows_finite(c)))
+            && h.chunks_exact(width.max(1)).all(rows_finite))
         {
             return Err(StageError::NonFinite {
                 stage: stage.clone(),
