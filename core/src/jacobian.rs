@@ -375,9 +375,13 @@ impl Manipulability {
         if mu.shape() != (r, r) {
             *mu = DMatrix::zeros(r, r);
         }
+        // μ is symmetric to the bit (the same products, summed in the same
+        // order): each pair once.
         for a in 0..r {
-            for b in 0..r {
-                mu[(a, b)] = (0..n).fold(0.0, |s, c| s + jac[(a, c)] * jac[(b, c)]);
+            for b in 0..=a {
+                let v = (0..n).fold(0.0, |s, c| s + jac[(a, c)] * jac[(b, c)]);
+                mu[(a, b)] = v;
+                mu[(b, a)] = v;
             }
         }
         if !cholesky_in_place(mu) {
