@@ -50,6 +50,17 @@ pub enum FdError {
     /// The function could not be evaluated at the given point.
     #[error("cannot evaluate: {0}")]
     Evaluation(String),
+    /// A task's [`Task::evaluate`] wrote other numbers than its `value`,
+    /// `gradient` and `time_derivative`.
+    #[error(
+        "evaluate() differs from value(), gradient() and time_derivative() in the {what}: {source}"
+    )]
+    Inconsistent {
+        /// Which of the three differs.
+        what: &'static str,
+        /// Where and by how much.
+        source: Box<FdError>,
+    },
 }
 
 /// An entry where the analytic and numerical matrices disagree.
@@ -241,9 +252,11 @@ pub fn check_frame_jacobians(
 }
 
 /// Checks a task at `world` and `inputs`: its gradient against central
-/// differences of its value over every position `[q; χ…]`, and its time
-/// derivative against a central difference in time. The task is updated once
-/// at the nominal point, as a stage would. Returns the largest scaled error.
+/// differences of its value over every position `[q; χ…]`, its time
+/// derivative against a central difference in time, and that
+/// [`Task::evaluate`] (what a stage calls) writes what the three write. The
+/// task is updated once at the nominal point, as a stage would. Returns the
+/// largest scaled error.
 pub fn check_task(
     task: &mut dyn Task,
     world: &World,
@@ -258,6 +271,27 @@ pub fn check_task(
     task.gradient(&ctx, &mut gradient).map_err(invalid)?;
     let mut dt = DVector::zeros(dim);
     task.time_derivative(&ctx, &mut dt).map_err(invalid)?;
+    let mut value = DVector::zeros(dim);
+    task.value(&ctx, &mut value).map_err(invalid)?;
+    // What a stage gets from the task, against the three above.
+    let (mut value_e, mut gradient_e, mut dt_e) = (
+        DVector::zeros(dim),
+        DMatrix::zeros(dim, width),
+        DVector::zeros(dim),
+    );
+    task.evaluate(&ctx, &mut value_e, &mut gradient_e, &mut dt_e)
+        .map_err(invalid)?;
+    let column = |v: &DVector<f64>| DMatrix::from_column_slice(dim, 1, v.as_slice());
+    for (what, a, b) in [
+        ("value", column(&value_e), column(&value)),
+        ("gradient", gradient_e, gradient.clone()),
+        ("time derivative", column(&dt_e), column(&dt)),
+    ] {
+        compare(&a, &b, settings.tolerance).map_err(|e| FdError::Inconsistent {
+            what,
+            source: Box::new(e),
+        })?;
+    }
     let value_at = |w: &World, i: &Inputs| -> Result<DVector<f64>, FdError> {
         let mut out = DVector::zeros(dim);
         task.value(
@@ -330,6 +364,63 @@ mod tests {
             compare(&right, &DMatrix::zeros(2, 3), 1.0),
             Err(FdError::Shape { .. })
         ));
+    }
+
+    /// `γ = q₀` whose `evaluate` writes `2 q₀` (as a wrong override would)
+    /// when `wrong`.
+    struct Joint {
+        wrong: bool,
+    }
+
+    impl Task for Joint {
+        fn dim(&self) -> usize {
+            1
+        }
+        fn value(&self, ctx: &Context, out: &mut DVector<f64>) -> Result<(), TaskError> {
+            out[0] = ctx.world.state.q()[0];
+            Ok(())
+        }
+        fn gradient(&self, _ctx: &Context, out: &mut DMatrix<f64>) -> Result<(), TaskError> {
+            out[(0, 0)] = 1.0;
+            Ok(())
+        }
+        fn evaluate(
+            &self,
+            ctx: &Context,
+            value: &mut DVector<f64>,
+            gradient: &mut DMatrix<f64>,
+            _time_derivative: &mut DVector<f64>,
+        ) -> Result<(), TaskError> {
+            self.value(ctx, value)?;
+            if self.wrong {
+                value[0] *= 2.0;
+            }
+            self.gradient(ctx, gradient)
+        }
+    }
+
+    #[test]
+    fn an_evaluate_that_differs_from_the_three_methods_is_caught() {
+        use crate::tree::{JointKind, JointSpec};
+        let links = ["base".to_string(), "tip".to_string()];
+        let joint = JointSpec::new(
+            "j",
+            JointKind::Revolute,
+            "base",
+            "tip",
+            Pose::identity(),
+            nalgebra::Vector3::z(),
+        );
+        let tree = Arc::new(KinematicTree::new(&links, vec![joint]).unwrap());
+        let world = World::new(KinematicState::new(tree, &[0.3]).unwrap(), vec![]).unwrap();
+        let inputs = Inputs::at(0.0);
+        let settings = FdSettings::default();
+        let right = check_task(&mut Joint { wrong: false }, &world, &inputs, settings);
+        assert!(right.unwrap() < 1e-9);
+        match check_task(&mut Joint { wrong: true }, &world, &inputs, settings) {
+            Err(FdError::Inconsistent { what, .. }) => assert_eq!(what, "value"),
+            other => panic!("expected the override to be caught, got {other:?}"),
+        }
     }
 
     #[test]

@@ -8,7 +8,9 @@
 //!
 //! A task implements its dimension, value and gradient; the time derivative
 //! defaults to zero, the relation it is held to to `=` and its desired value
-//! to zero. Its name is given where it is used, by the
+//! to zero. A stage asks for all three at once ([`Task::evaluate`]): a task
+//! whose three share one evaluation (a pose and its error, the proximities
+//! of its pairs) overrides that to compute it once. Its name is given where it is used, by the
 //! [`Constraint`](crate::stage::Constraint) that holds it. This one keeps a
 //! joint at a set angle:
 //!
@@ -134,6 +136,24 @@ pub trait Task: Send {
     /// Writes `∂γ/∂t` into `out` (length `dim`, zeroed on entry). Default: zero.
     fn time_derivative(&self, _ctx: &Context, _out: &mut DVector<f64>) -> Result<(), TaskError> {
         Ok(())
+    }
+    /// Writes `γ`, `∂γ/∂x` and `∂γ/∂t` at once, into buffers as
+    /// [`value`](Task::value), [`gradient`](Task::gradient) and
+    /// [`time_derivative`](Task::time_derivative) get them: what a stage
+    /// calls each tick. A task whose three share one evaluation (a pose and
+    /// its error) overrides it to compute that once, writing what the three
+    /// write ([`fd::check_task`](crate::fd::check_task) checks that).
+    /// Default: the three in turn.
+    fn evaluate(
+        &self,
+        ctx: &Context,
+        value: &mut DVector<f64>,
+        gradient: &mut DMatrix<f64>,
+        time_derivative: &mut DVector<f64>,
+    ) -> Result<(), TaskError> {
+        self.value(ctx, value)?;
+        self.gradient(ctx, gradient)?;
+        self.time_derivative(ctx, time_derivative)
     }
 }
 

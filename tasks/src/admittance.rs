@@ -13,8 +13,8 @@
 //! rigid-body consistent (`reproduction-notes.md`, point 1).
 
 use crate::buffer::JacobianBuffer;
-use crate::frame::{pose_error, write_gradient, write_value, Part};
-use nalgebra::{DMatrix, DVector, Vector6};
+use crate::frame::{pose_error, write_gradient, write_time_derivative, write_value, Part};
+use nalgebra::{DMatrix, DVector, Matrix3, Vector6};
 use qpstack_core::spatial::{Pose, Twist};
 use qpstack_core::task::{Context, Task, TaskError};
 use qpstack_core::tree::LinkId;
@@ -70,6 +70,27 @@ impl Admittance {
             .copy_from(&(r * v.fixed_rows::<3>(3)));
         Ok((g, vel))
     }
+
+    /// The 6-row error against the target, its orientation map `E` and the
+    /// target's velocity.
+    fn error(&self, ctx: &Context) -> Result<(Vector6<f64>, Matrix3<f64>, Twist), TaskError> {
+        let actual = ctx.world.pose(&self.frame, self.reference)?;
+        let (target, velocity) = self.target(ctx)?;
+        let (error, e) = pose_error(&actual, &target);
+        Ok((error, e, velocity))
+    }
+
+    /// `∂γ/∂x`: the frame's Jacobian with the orientation rows mapped by `e`.
+    fn write_jacobian(
+        &self,
+        ctx: &Context,
+        e: &Matrix3<f64>,
+        out: &mut DMatrix<f64>,
+    ) -> Result<(), TaskError> {
+        self.jacobian.with(ctx, &self.frame, self.reference, |j| {
+            write_gradient(Part::Pose, j, e, out)
+        })
+    }
 }
 
 impl Task for Admittance {
@@ -91,31 +112,34 @@ impl Task for Admittance {
     }
 
     fn value(&self, ctx: &Context, out: &mut DVector<f64>) -> Result<(), TaskError> {
-        let actual = ctx.world.pose(&self.frame, self.reference)?;
-        let (target, _) = self.target(ctx)?;
-        write_value(Part::Pose, &pose_error(&actual, &target).0, out);
+        let (error, _, _) = self.error(ctx)?;
+        write_value(Part::Pose, &error, out);
         Ok(())
     }
 
     fn gradient(&self, ctx: &Context, out: &mut DMatrix<f64>) -> Result<(), TaskError> {
-        let actual = ctx.world.pose(&self.frame, self.reference)?;
-        let (target, _) = self.target(ctx)?;
-        let (_, e) = pose_error(&actual, &target);
-        self.jacobian.with(ctx, &self.frame, self.reference, |j| {
-            write_gradient(Part::Pose, j, &e, out)
-        })
+        let (_, e, _) = self.error(ctx)?;
+        self.write_jacobian(ctx, &e, out)
     }
 
     fn time_derivative(&self, ctx: &Context, out: &mut DVector<f64>) -> Result<(), TaskError> {
-        let actual = ctx.world.pose(&self.frame, self.reference)?;
-        let (target, vel) = self.target(ctx)?;
-        let (_, e) = pose_error(&actual, &target);
-        let mut d = Vector6::zeros();
-        d.fixed_rows_mut::<3>(0)
-            .copy_from(&(-vel.fixed_rows::<3>(0)));
-        d.fixed_rows_mut::<3>(3)
-            .copy_from(&(-(e * vel.fixed_rows::<3>(3))));
-        write_value(Part::Pose, &d, out);
+        let (_, e, velocity) = self.error(ctx)?;
+        write_time_derivative(Part::Pose, &e, &velocity, out);
+        Ok(())
+    }
+
+    /// The three from one pose, target and error.
+    fn evaluate(
+        &self,
+        ctx: &Context,
+        value: &mut DVector<f64>,
+        gradient: &mut DMatrix<f64>,
+        time_derivative: &mut DVector<f64>,
+    ) -> Result<(), TaskError> {
+        let (error, e, velocity) = self.error(ctx)?;
+        write_value(Part::Pose, &error, value);
+        self.write_jacobian(ctx, &e, gradient)?;
+        write_time_derivative(Part::Pose, &e, &velocity, time_derivative);
         Ok(())
     }
 }

@@ -54,26 +54,29 @@ impl ClosedLoopTranslation {
             j2: JacobianBuffer::default(),
         }
     }
-}
 
-impl Task for ClosedLoopTranslation {
-    fn dim(&self) -> usize {
-        3
-    }
-
-    fn value(&self, ctx: &Context, out: &mut DVector<f64>) -> Result<(), TaskError> {
+    /// `e1`'s and `e2`'s poses in the reference frame.
+    fn poses(&self, ctx: &Context) -> (Pose, Pose) {
         let s = &ctx.world.state;
-        let p1 = s.relative_pose(self.reference, self.e1);
-        let p2 = s.relative_pose(self.reference, self.e2);
-        let t = p1.rotation.inverse() * (p2.translation - p1.translation) - self.desired;
-        out.copy_from(&t);
-        Ok(())
+        (
+            s.relative_pose(self.reference, self.e1),
+            s.relative_pose(self.reference, self.e2),
+        )
     }
 
-    fn gradient(&self, ctx: &Context, out: &mut DMatrix<f64>) -> Result<(), TaskError> {
-        let w = ctx.world;
-        let p1 = w.state.relative_pose(self.reference, self.e1);
-        let p2 = w.state.relative_pose(self.reference, self.e2);
+    /// `γ = R₁ᵀ(p₂ − p₁) − p*` from the two poses.
+    fn write_value(p1: &Pose, p2: &Pose, desired: &Vector3<f64>, out: &mut DVector<f64>) {
+        let t = p1.rotation.inverse() * (p2.translation - p1.translation) - desired;
+        out.copy_from(&t);
+    }
+
+    /// `∂γ/∂x = R₁ᵀ(J₂,v − J₁,v + S(p₂ − p₁) J₁,ω)` from the two poses.
+    fn write_gradient(
+        &self,
+        ctx: &Context,
+        (p1, p2): (&Pose, &Pose),
+        out: &mut DMatrix<f64>,
+    ) -> Result<(), TaskError> {
         let rt = p1.rotation.matrix().transpose();
         let s = skew(&(p2.translation - p1.translation));
         self.j1
@@ -88,5 +91,35 @@ impl Task for ClosedLoopTranslation {
                         }
                     })
             })?
+    }
+}
+
+impl Task for ClosedLoopTranslation {
+    fn dim(&self) -> usize {
+        3
+    }
+
+    fn value(&self, ctx: &Context, out: &mut DVector<f64>) -> Result<(), TaskError> {
+        let (p1, p2) = self.poses(ctx);
+        Self::write_value(&p1, &p2, &self.desired, out);
+        Ok(())
+    }
+
+    fn gradient(&self, ctx: &Context, out: &mut DMatrix<f64>) -> Result<(), TaskError> {
+        let (p1, p2) = self.poses(ctx);
+        self.write_gradient(ctx, (&p1, &p2), out)
+    }
+
+    /// Value and gradient from one pair of poses (`∂γ/∂t = 0`).
+    fn evaluate(
+        &self,
+        ctx: &Context,
+        value: &mut DVector<f64>,
+        gradient: &mut DMatrix<f64>,
+        _time_derivative: &mut DVector<f64>,
+    ) -> Result<(), TaskError> {
+        let (p1, p2) = self.poses(ctx);
+        Self::write_value(&p1, &p2, &self.desired, value);
+        self.write_gradient(ctx, (&p1, &p2), gradient)
     }
 }

@@ -203,7 +203,13 @@ impl Pairs {
     /// Row `k` is `nᵀ(J_pa − J_pb)` ([`qpstack_core::collision::distance_gradient`]), with each
     /// link's Jacobian computed once for all its pairs and moved to the
     /// witness point: `nᵀ J_p = nᵀ J_v − (n × (p − o))ᵀ J_ω`, `o` the link's origin.
-    fn gradient(&self, ctx: &Context, out: &mut DMatrix<f64>) -> Result<(), TaskError> {
+    /// With `value`, the rows' values too, from the same proximities.
+    fn gradient(
+        &self,
+        ctx: &Context,
+        mut value: Option<&mut DVector<f64>>,
+        out: &mut DMatrix<f64>,
+    ) -> Result<(), TaskError> {
         let world = ctx.world;
         let root = world.state.tree().root();
         let mut links = self.links.0.borrow_mut();
@@ -218,7 +224,13 @@ impl Pairs {
         }
         let mut used = 0;
         for k in 0..self.pairs.len() {
-            let Some((a, b, p)) = self.near(world, k) else {
+            let near = self.near(world, k);
+            if let Some(value) = value.as_deref_mut() {
+                value[k] = near
+                    .as_ref()
+                    .map_or(self.damper.influence_distance, |(_, _, p)| p.distance);
+            }
+            let Some((a, b, p)) = near else {
                 continue;
             };
             for (body, point, sign) in [(a, p.point_a, 1.0), (b, p.point_b, -1.0)] {
@@ -367,7 +379,18 @@ macro_rules! damper_task {
             }
 
             fn gradient(&self, ctx: &Context, out: &mut DMatrix<f64>) -> Result<(), TaskError> {
-                self.pairs.gradient(ctx, out)
+                self.pairs.gradient(ctx, None, out)
+            }
+
+            /// Value and gradient from one proximity per pair (`∂γ/∂t = 0`).
+            fn evaluate(
+                &self,
+                ctx: &Context,
+                value: &mut DVector<f64>,
+                gradient: &mut DMatrix<f64>,
+                _time_derivative: &mut DVector<f64>,
+            ) -> Result<(), TaskError> {
+                self.pairs.gradient(ctx, Some(value), gradient)
             }
         }
     };

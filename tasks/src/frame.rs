@@ -59,6 +59,22 @@ pub(crate) fn pose_error(actual: &Pose, desired: &Pose) -> (Vector6<f64>, Matrix
     (value, e)
 }
 
+/// Writes the rows `part` of `∂γ/∂t = −[v*; E ω*]` into `out`, for a target
+/// moving with the twist `velocity = [v*; ω*]` (reference axes).
+pub(crate) fn write_time_derivative(
+    part: Part,
+    e: &Matrix3<f64>,
+    velocity: &Twist,
+    out: &mut DVector<f64>,
+) {
+    let mut d = Vector6::zeros();
+    d.fixed_rows_mut::<3>(0)
+        .copy_from(&(-velocity.fixed_rows::<3>(0)));
+    d.fixed_rows_mut::<3>(3)
+        .copy_from(&(-(e * velocity.fixed_rows::<3>(3))));
+    write_value(part, &d, out);
+}
+
 /// Writes the rows `part` of `[J_lin; E J_ang]` into `out`.
 pub(crate) fn write_gradient(
     part: Part,
@@ -115,6 +131,35 @@ impl FrameTracking {
             Target::Trajectory(trajectory) => Ok(trajectory.at(t)),
         }
     }
+
+    /// The 6-row error, its orientation map `E` and the target's twist.
+    fn error(&self, ctx: &Context) -> Result<(Vector6<f64>, Matrix3<f64>, Twist), TaskError> {
+        let actual = ctx.world.pose(&self.frame, self.reference)?;
+        let (desired, velocity) = self.target_pose(ctx.world, ctx.inputs.time)?;
+        let (error, e) = pose_error(&actual, &desired);
+        Ok((error, e, velocity))
+    }
+
+    /// `∂γ/∂x` from the orientation map `e`: the frame's Jacobian, less the
+    /// target frame's when the target is a frame.
+    fn write_jacobian(
+        &self,
+        ctx: &Context,
+        e: &Matrix3<f64>,
+        out: &mut DMatrix<f64>,
+    ) -> Result<(), TaskError> {
+        self.jacobian.with(ctx, &self.frame, self.reference, |j| {
+            if let Target::Frame(f) = &self.target {
+                self.target_jacobian.with(ctx, f, self.reference, |jt| {
+                    for (a, b) in j.as_mut_slice().iter_mut().zip(jt.as_slice()) {
+                        *a -= b;
+                    }
+                })?;
+            }
+            write_gradient(self.part, j, e, out);
+            Ok::<_, TaskError>(())
+        })?
+    }
 }
 
 impl Task for FrameTracking {
@@ -150,39 +195,34 @@ impl Task for FrameTracking {
     }
 
     fn value(&self, ctx: &Context, out: &mut DVector<f64>) -> Result<(), TaskError> {
-        let actual = ctx.world.pose(&self.frame, self.reference)?;
-        let (desired, _) = self.target_pose(ctx.world, ctx.inputs.time)?;
-        write_value(self.part, &pose_error(&actual, &desired).0, out);
+        let (error, _, _) = self.error(ctx)?;
+        write_value(self.part, &error, out);
         Ok(())
     }
 
     fn gradient(&self, ctx: &Context, out: &mut DMatrix<f64>) -> Result<(), TaskError> {
-        let actual = ctx.world.pose(&self.frame, self.reference)?;
-        let (desired, _) = self.target_pose(ctx.world, ctx.inputs.time)?;
-        let (_, e) = pose_error(&actual, &desired);
-        self.jacobian.with(ctx, &self.frame, self.reference, |j| {
-            if let Target::Frame(f) = &self.target {
-                self.target_jacobian.with(ctx, f, self.reference, |jt| {
-                    for (a, b) in j.as_mut_slice().iter_mut().zip(jt.as_slice()) {
-                        *a -= b;
-                    }
-                })?;
-            }
-            write_gradient(self.part, j, &e, out);
-            Ok::<_, TaskError>(())
-        })?
+        let (_, e, _) = self.error(ctx)?;
+        self.write_jacobian(ctx, &e, out)
     }
 
     fn time_derivative(&self, ctx: &Context, out: &mut DVector<f64>) -> Result<(), TaskError> {
-        let actual = ctx.world.pose(&self.frame, self.reference)?;
-        let (desired, velocity) = self.target_pose(ctx.world, ctx.inputs.time)?;
-        let (_, e) = pose_error(&actual, &desired);
-        let mut d = Vector6::zeros();
-        d.fixed_rows_mut::<3>(0)
-            .copy_from(&(-velocity.fixed_rows::<3>(0)));
-        d.fixed_rows_mut::<3>(3)
-            .copy_from(&(-(e * velocity.fixed_rows::<3>(3))));
-        write_value(self.part, &d, out);
+        let (_, e, velocity) = self.error(ctx)?;
+        write_time_derivative(self.part, &e, &velocity, out);
+        Ok(())
+    }
+
+    /// The three from one pose, target and error.
+    fn evaluate(
+        &self,
+        ctx: &Context,
+        value: &mut DVector<f64>,
+        gradient: &mut DMatrix<f64>,
+        time_derivative: &mut DVector<f64>,
+    ) -> Result<(), TaskError> {
+        let (error, e, velocity) = self.error(ctx)?;
+        write_value(self.part, &error, value);
+        self.write_jacobian(ctx, &e, gradient)?;
+        write_time_derivative(self.part, &e, &velocity, time_derivative);
         Ok(())
     }
 }

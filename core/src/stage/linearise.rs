@@ -163,9 +163,7 @@ pub(super) fn linearise(
     ensure_len(dt, dim);
     dt.as_mut_slice().fill(0.0);
     let task = &c.task;
-    task.value(ctx, &mut lin.value).map_err(err)?;
-    task.gradient(ctx, full).map_err(err)?;
-    task.time_derivative(ctx, dt).map_err(err)?;
+    task.evaluate(ctx, &mut lin.value, full, dt).map_err(err)?;
     let (entries, outside) = (full.as_slice(), bufs.outside.as_slice());
     for r in 0..dim {
         // Known velocities of columns outside the stage move right; a
