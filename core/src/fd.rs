@@ -400,7 +400,8 @@ mod tests {
     }
 
     #[test]
-    fn an_evaluate_that_differs_from_the_three_methods_is_caught() {
+    fn an_evaluate_that_differs_from_the_three_methods_is_caught(
+    ) -> Result<(), Box<dyn std::error::Error>> {
         use crate::tree::{JointKind, JointSpec};
         let links = ["base".to_string(), "tip".to_string()];
         let joint = JointSpec::new(
@@ -411,16 +412,17 @@ mod tests {
             Pose::identity(),
             nalgebra::Vector3::z(),
         );
-        let tree = Arc::new(KinematicTree::new(&links, vec![joint]).unwrap());
-        let world = World::new(KinematicState::new(tree, &[0.3]).unwrap(), vec![]).unwrap();
+        let tree = Arc::new(KinematicTree::new(&links, vec![joint])?);
+        let world = World::new(KinematicState::new(tree, &[0.3])?, vec![])?;
         let inputs = Inputs::at(0.0);
         let settings = FdSettings::default();
-        let right = check_task(&mut Joint { wrong: false }, &world, &inputs, settings);
-        assert!(right.unwrap() < 1e-9);
+        let right = check_task(&mut Joint { wrong: false }, &world, &inputs, settings)?;
+        assert!(right < 1e-9, "the right override scores {right:e}");
         match check_task(&mut Joint { wrong: true }, &world, &inputs, settings) {
             Err(FdError::Inconsistent { what, .. }) => assert_eq!(what, "value"),
             other => panic!("expected the override to be caught, got {other:?}"),
         }
+        Ok(())
     }
 
     #[test]

@@ -10,9 +10,9 @@
 //! defaults to zero, the relation it is held to to `=` and its desired value
 //! to zero. A stage asks for all three at once ([`Task::evaluate`]): a task
 //! whose three share one evaluation (a pose and its error, the proximities
-//! of its pairs) overrides that to compute it once. Its name is given where it is used, by the
-//! [`Constraint`](crate::stage::Constraint) that holds it. This one keeps a
-//! joint at a set angle:
+//! of its pairs) overrides that to compute it once. Its name is given where
+//! it is used, by the [`Constraint`](crate::stage::Constraint) that holds
+//! it. This one keeps a joint at a set angle:
 //!
 //! ```
 //! use nalgebra::{DMatrix, DVector};
