@@ -86,6 +86,10 @@ const PRIMAL_TOLERANCE: f64 = 1e-7;
 /// Relative rounding error allowed against the terms of a sum before they cancel.
 const ROUNDING: f64 = 1e-15;
 
+/// Relative rounding error allowed in a row at the size `x` was solved at
+/// (a few hundred ε: the active set's factorisations carry their condition).
+const SOLVE_ROUNDING: f64 = 1e-13;
+
 /// Settings of the dense backend.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DenseSettings {
@@ -1626,11 +1630,20 @@ fn kkt_error(
     }
     data.a_mul(a, x, ax);
     let x_max = amax(x);
-    // A row's terms: its own size times x's, or its bound.
+    // The size x is computed at: its own, or the step −P̃⁻¹q̃ it is solved
+    // from (about ‖q̃‖/max P̃ᵢᵢ), whose rounding it carries even where the
+    // active rows pin it near 0 (a joint stopped at a position damper).
+    let p_max = (0..n).fold(0.0, |w: f64, i| w.max(p[(i, i)]));
+    let x_solved = if p_max > 0.0 { amax(q) / p_max } else { 0.0 };
+    // A row's terms: its own size times x's, or its bound; or the rounding
+    // of the row at the size x was solved at.
     let scale = |r: usize, bound: f64| (data.norm_e[r] * x_max).max(bound.abs());
+    let tolerance = |r: usize, bound: f64| {
+        (PRIMAL_TOLERANCE * scale(r, bound)).max(SOLVE_ROUNDING * data.norm_e[r] * x_solved)
+    };
     for r in 0..a.nrows() {
         for (excess, bound) in [(l[r] - ax[r], l[r]), (ax[r] - u[r], u[r])] {
-            if bound.is_finite() && !at_most(excess, PRIMAL_TOLERANCE * scale(r, bound)) {
+            if bound.is_finite() && !at_most(excess, tolerance(r, bound)) {
                 return Some(format!(
                     "row {r} is violated by {excess:.1e} against terms of size {:.1e}",
                     scale(r, bound)
@@ -1641,7 +1654,7 @@ fn kkt_error(
     for (c, &mu) in active.iter().zip(multipliers) {
         let bound = if c.sign > 0.0 { l[c.row] } else { u[c.row] };
         let slack = (ax[c.row] - bound).abs();
-        if mu != 0.0 && !at_most(slack, PRIMAL_TOLERANCE * scale(c.row, bound)) {
+        if mu != 0.0 && !at_most(slack, tolerance(c.row, bound)) {
             return Some(format!(
                 "row {} has multiplier {mu:.1e} but is {slack:.1e} off its bound",
                 c.row

@@ -369,6 +369,15 @@ fn stage(res: &Resolver, s: &StageSpec, registry: &Registry) -> Result<Stage, Sp
     if let Some(l) = s.objective_level {
         stage.set_objective_level(l);
     }
+    if let Some(d) = s.damping {
+        stage.set_damping(d).map_err(|e| {
+            loaded.error(
+                "damping",
+                e.to_string(),
+                Some("write a small number such as 1e-4, or 0 for exact levels".into()),
+            )
+        })?;
+    }
     let columns = stage.columns().to_vec();
     if let Some(limits) = &s.acceleration_limits {
         let (max, period) = accelerations(loaded, world, &columns, limits)?;

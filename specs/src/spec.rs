@@ -187,6 +187,10 @@ pub struct StageSpec {
     /// lowest-priority tasks).
     #[serde(default)]
     pub objective_level: Option<usize>,
+    /// Damping `λ²` of every priority level (default 1e-4, `λ = 0.01`; 0 for
+    /// exact levels): see `Stage::set_damping`.
+    #[serde(default)]
+    pub damping: Option<f64>,
     /// Hard velocity bounds at this fraction of the joint limits (default 1; `None` for none).
     #[serde(default = "one")]
     pub velocity_limits: Option<f64>,

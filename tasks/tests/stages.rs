@@ -9,7 +9,8 @@ use qpstack_core::constraint::{ConstraintRule, Relation};
 use qpstack_core::jacobian::JointGroup;
 use qpstack_core::spatial::{Pose, Wrench};
 use qpstack_core::{
-    Constraint, Context, Frame, Inputs, Stack, Stage, StageError, Task, TaskError, Variables, World,
+    Constraint, Context, Frame, Inputs, Stack, Stage, StageError, Task, TaskError, Variables,
+    World, DEFAULT_DAMPING,
 };
 use qpstack_robots::{PR2_GRIPPERS, PR2_TORSO};
 use qpstack_solvers::Backend;
@@ -120,9 +121,11 @@ fn a_soft_equality_is_the_weighted_least_squares_it_should_be() {
         Regularisation::new("reg", cols.clone(), lambda).unwrap(),
     ));
     let r = solve_stage(&mut stage, &w);
-    // min w‖Gx − b‖² + ½λ‖x‖²  ⇒  (2w GᵀG + λI) x = 2w Gᵀb.
+    // min w‖Gx − b‖² + ½λ‖x‖² + wλ_d²‖x‖² (the level's damping, its heaviest
+    // task's weight times λ_d²)  ⇒  (2w GᵀG + (λ + 2wλ_d²) I) x = 2w Gᵀb.
     let (g, b) = rows(&mut reach(&w), &w, &cols, 2.0);
-    let lhs = g.transpose() * &g * (2.0 * weight) + DMatrix::identity(7, 7) * lambda;
+    let diagonal = lambda + 2.0 * weight * DEFAULT_DAMPING;
+    let lhs = g.transpose() * &g * (2.0 * weight) + DMatrix::identity(7, 7) * diagonal;
     let expected = lhs
         .lu()
         .solve(&(g.transpose() * &b * (2.0 * weight)))
@@ -135,7 +138,7 @@ fn a_soft_equality_is_the_weighted_least_squares_it_should_be() {
 }
 
 #[test]
-fn a_higher_priority_level_is_kept_exactly_and_the_lower_one_optimised_in_its_nullspace() {
+fn a_higher_priority_level_is_held_and_the_lower_one_optimised_in_its_nullspace() {
     let w = common::pr2_world(6);
     let left = group(&w, "left", 3..10);
     let cols = left.variables().to_vec();
@@ -143,8 +146,9 @@ fn a_higher_priority_level_is_kept_exactly_and_the_lower_one_optimised_in_its_nu
     let posture = || Posture::new(cols.clone(), vec![0.5; 7]).unwrap();
     let (ga, ba) = rows(&mut reach(&w), &w, &cols, 2.0);
     let (gb, bb) = rows(&mut posture(), &w, &cols, 1.0);
-    let make = |levels: (usize, usize)| {
+    let make = |levels: (usize, usize), damping: f64| {
         let mut stage = Stage::new("s", &w, &[Variables::Joints(left.clone())]).unwrap();
+        stage.set_damping(damping).unwrap();
         stage
             .add_constraint(
                 Constraint::new(
@@ -170,33 +174,53 @@ fn a_higher_priority_level_is_kept_exactly_and_the_lower_one_optimised_in_its_nu
         ));
         stage
     };
-    let strict = solve_stage(&mut make((0, 1)), &w);
-    assert_eq!(strict.solutions.len(), 2);
+    // Level 1 is the equality-constrained least squares, damped towards the
+    // level-0 answer x₀ with weight 1 (the posture's): the KKT system of
+    // min ‖G_b x − b_b‖² + ½λ‖x‖² + λ_d²‖x − x₀‖²  s.t.  G_a x = G_a x₀.
+    let (lambda, n) = (1e-3, 7);
+    let level_1 = |x0: &DVector<f64>, damping: f64| {
+        let mut kkt = DMatrix::zeros(n + 3, n + 3);
+        let diagonal = lambda + 2.0 * damping;
+        kkt.view_mut((0, 0), (n, n))
+            .copy_from(&(gb.transpose() * &gb * 2.0 + DMatrix::identity(n, n) * diagonal));
+        kkt.view_mut((0, n), (n, 3)).copy_from(&ga.transpose());
+        kkt.view_mut((n, 0), (3, n)).copy_from(&ga);
+        let mut rhs = DVector::zeros(n + 3);
+        rhs.rows_mut(0, n)
+            .copy_from(&(gb.transpose() * &bb * 2.0 + x0 * (2.0 * damping)));
+        rhs.rows_mut(n, 3).copy_from(&(&ga * x0));
+        kkt.lu().solve(&rhs).unwrap().rows(0, n).into_owned()
+    };
+    // Exact levels (damping 0): the reach is met exactly and held.
+    let exact = solve_stage(&mut make((0, 1), 0.0), &w);
+    assert_eq!(exact.solutions.len(), 2);
     assert!(
-        strict.tasks[0].slack.amax() < 1e-8,
+        exact.tasks[0].slack.amax() < 1e-8,
         "level 0 kept: {}",
-        strict.tasks[0].slack
+        exact.tasks[0].slack
     );
-    // Level 1 is the equality-constrained least squares: KKT of
-    // min ‖G_b x − b_b‖² + ½λ‖x‖²  s.t.  G_a x = b_a.
-    let lambda = 1e-3;
-    let n = 7;
-    let mut kkt = DMatrix::zeros(n + 3, n + 3);
-    kkt.view_mut((0, 0), (n, n))
-        .copy_from(&(gb.transpose() * &gb * 2.0 + DMatrix::identity(n, n) * lambda));
-    kkt.view_mut((0, n), (n, 3)).copy_from(&ga.transpose());
-    kkt.view_mut((n, 0), (3, n)).copy_from(&ga);
-    let mut rhs = DVector::zeros(n + 3);
-    rhs.rows_mut(0, n).copy_from(&(gb.transpose() * &bb * 2.0));
-    rhs.rows_mut(n, 3).copy_from(&ba);
-    let expected = kkt.lu().solve(&rhs).unwrap().rows(0, n).into_owned();
+    // (any x₀ with G_a x₀ = b_a gives the same level-1 answer)
+    let x0 = ga.transpose() * (&ga * ga.transpose()).lu().solve(&ba).unwrap();
+    let expected = level_1(&x0, 0.0);
+    let gap = (&exact.velocities - &expected).amax();
+    assert!(gap < 1e-6, "{gap}");
+    // Damped levels: level 0 is the reach's damped least squares
+    // x₀ = Gᵀ(GGᵀ + λ_d²)⁻¹b, which level 1 holds.
+    let damped = solve_stage(&mut make((0, 1), DEFAULT_DAMPING), &w);
+    let x0 = ga.transpose()
+        * (&ga * ga.transpose() + DMatrix::identity(3, 3) * DEFAULT_DAMPING)
+            .lu()
+            .solve(&ba)
+            .unwrap();
+    let held = &ba - &ga * &x0;
     assert!(
-        (&strict.velocities - &expected).amax() < 1e-6,
-        "{}",
-        (&strict.velocities - &expected).amax()
+        (&damped.tasks[0].slack - &held).amax() < 1e-8,
+        "level 0 held"
     );
+    let gap = (&damped.velocities - &level_1(&x0, DEFAULT_DAMPING)).amax();
+    assert!(gap < 1e-6, "{gap}");
     // On one level the two trade off: the reach is no longer met exactly.
-    let flat = solve_stage(&mut make((0, 0)), &w);
+    let flat = solve_stage(&mut make((0, 0), 0.0), &w);
     assert_eq!(flat.solutions.len(), 1);
     assert!(flat.tasks[0].slack.amax() > 1e-3);
 }
@@ -270,6 +294,8 @@ fn a_later_stage_follows_what_an_earlier_one_solved() {
     all.extend(&vkc_cols);
     s1.add_objective(Box::new(Regularisation::new("reg", all, 1.0).unwrap()));
     let mut s2 = Stage::new("arms", &w, &[Variables::Joints(arms.clone())]).unwrap();
+    // Exact levels, so that (8) holds to the solver's accuracy, not to the damping's.
+    s2.set_damping(0.0).unwrap();
     for (name, e) in [("coord left", e1), ("coord right", e2)] {
         s2.add_constraint(Constraint::new(
             name,

@@ -26,6 +26,8 @@ pub struct StageQp {
     pub levels: Vec<usize>,
     /// The objectives are part of the cost from this level on.
     pub objective_level: usize,
+    /// The damping `λ²` of every level ([`Stage::set_damping`](super::Stage::set_damping)).
+    pub damping: f64,
 }
 
 /// The slacks `ν*` the solved levels needed, per constraint of a stage:
@@ -116,6 +118,14 @@ impl StageQp {
     /// their null space, and the QP is over `z` (then the level's slacks).
     /// Every other row of a lower level is widened by the accuracy rule
     /// (1e-7), so `x*` stays feasible despite the backend's tolerance.
+    ///
+    /// Every level is damped: its cost gains `w_max λ² ‖z‖² = w_max λ² ‖x − x*‖²`,
+    /// `w_max` the heaviest weight of the level's own soft tasks (1 when it
+    /// has none), `λ² =` [`damping`](Self::damping). For a task of weight
+    /// `w_max` this is damped least squares with damping `λ`: a direction of
+    /// singular value `σ` of its gradient is followed at `σ²/(σ² + λ²)` and
+    /// never faster than `1/(2λ)` times the task's rate, and the level has one
+    /// answer, which moves continuously with the state.
     pub fn qp_into(
         &self,
         index: usize,
@@ -192,6 +202,17 @@ impl StageQp {
             }
         }
         let width = k + slacks;
+        let heaviest = self
+            .constraints
+            .iter()
+            .enumerate()
+            .filter_map(|(i, c)| match role(c, held.get(i)) {
+                Role::Cost(w) | Role::SlackRows(w) => Some(w),
+                _ => None,
+            })
+            .fold(None, |m: Option<f64>, w| Some(m.map_or(w, |m| m.max(w))));
+        // ½zᵀ(2μI)z = μ‖z‖² with μ = w_max λ².
+        let damping = 2.0 * self.damping * heaviest.unwrap_or(1.0);
         problem.reshape(width, rows);
         if scratch.rows.len() < self.constraints.len() {
             scratch
@@ -217,6 +238,9 @@ impl StageQp {
                     p.view_mut((0, 0), (k, k)).copy_from(&self.hessian);
                     q.rows_mut(0, k).copy_from(&self.linear);
                 }
+            }
+            for j in 0..k {
+                p[(j, j)] += damping;
             }
             let m = a.nrows();
             // Rows of A written through its column-major slice.
@@ -656,6 +680,7 @@ mod tests {
             bounds: vec![(-1.0, 1.0); 3],
             levels: vec![0, 1],
             objective_level: 1,
+            damping: 0.0,
         }
     }
 
@@ -721,6 +746,52 @@ mod tests {
         // A decision maps back: x = x* + N z keeps the held equality.
         let x = level.decision(&DVector::from_row_slice(&[0.3, -0.2, 0.0]));
         assert!(((&g * &x)[0] - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn every_level_is_damped_by_its_heaviest_weight_times_lambda_squared() {
+        let mut s = stage_qp();
+        s.damping = 0.01;
+        let exact = stage_qp();
+        // Level 0: the soft equality of weight 2 is its heaviest task, μ = 2·2·0.01.
+        let (damped, plain) = (
+            s.qp(0, &Held::none(3), &DVector::zeros(3)).unwrap(),
+            exact.qp(0, &Held::none(3), &DVector::zeros(3)).unwrap(),
+        );
+        let added = damped.problem.p() - plain.problem.p();
+        assert!((added - DMatrix::identity(3, 3) * 0.04).amax() < 1e-15);
+        assert_eq!(
+            damped.problem.q(),
+            plain.problem.q(),
+            "‖z‖² adds no linear term"
+        );
+        // Level 1, in the null space of the held equality: the soft
+        // inequality's weight 3 sets μ = 2·3·0.01 on z, and its slack keeps 2w.
+        let held = Held::from_slacks(vec![Some(DVector::zeros(1)), None, None]);
+        let x_star = DVector::from_row_slice(&[0.6, 0.4, 0.1]);
+        let (damped, plain) = (
+            s.qp(1, &held, &x_star).unwrap(),
+            exact.qp(1, &held, &x_star).unwrap(),
+        );
+        let added = damped.problem.p() - plain.problem.p();
+        let mut expected = DMatrix::zeros(3, 3);
+        expected[(0, 0)] = 0.06;
+        expected[(1, 1)] = 0.06;
+        assert!((added - expected).amax() < 1e-15);
+        // A level without soft tasks of its own is damped with weight 1.
+        let mut only_objectives = s.clone();
+        only_objectives.constraints[1].level = 0;
+        let held = Held::from_slacks(vec![Some(DVector::zeros(1)), Some(DVector::zeros(1)), None]);
+        let mut plain = only_objectives.clone();
+        plain.damping = 0.0;
+        let added = only_objectives
+            .qp(1, &held, &x_star)
+            .unwrap()
+            .problem
+            .p()
+            .clone()
+            - plain.qp(1, &held, &x_star).unwrap().problem.p();
+        assert!((added - DMatrix::identity(2, 2) * 0.02).amax() < 1e-15);
     }
 
     #[test]

@@ -25,7 +25,11 @@
 //! Strict priorities: levels are solved lexicographically, highest (level
 //! 0) first. Each level minimises only its own slacks; their optimal values
 //! are then held (the rows become `G_x x ⋈ b' − ν*`) while lower levels are
-//! optimised. The objectives join at the last level, or from a level set
+//! optimised. Every level is damped ([`Stage::set_damping`]): its cost gains
+//! `w_max λ² ‖x − x*‖²` (damped least squares per level, as in Escande,
+//! Mansard and Wieber's hierarchical QP), so it has one answer, continuous
+//! in the state, even where its tasks' gradients are singular or leave a
+//! null space; lower levels hold that damped answer. The objectives join at the last level, or from a level set
 //! with [`Stage::set_objective_level`] on (a level of its own below every
 //! task makes the tasks strictly more important than the objectives).
 
@@ -158,6 +162,14 @@ pub enum StageError {
         /// What is wrong.
         reason: String,
     },
+    /// A damping that is negative, NaN or infinite.
+    #[error("stage `{stage}`: the damping must be a finite number ≥ 0, got {damping}")]
+    Damping {
+        /// The stage.
+        stage: String,
+        /// What was given.
+        damping: f64,
+    },
     /// A variable listed twice, or a virtual chain that does not exist.
     #[error("stage `{stage}`: {reason}")]
     Layout {
@@ -186,6 +198,11 @@ pub enum StageError {
     },
 }
 
+/// The damping `λ²` of every priority level unless a stage sets its own
+/// ([`Stage::set_damping`]): `λ = 0.01`, in the units of the level's heaviest
+/// task per unit velocity.
+pub const DEFAULT_DAMPING: f64 = 1e-4;
+
 /// One QP over named variables; see the module docs.
 pub struct Stage {
     name: String,
@@ -194,6 +211,8 @@ pub struct Stage {
     objectives: Vec<Box<dyn Objective>>,
     bounds: Vec<(f64, f64)>,
     objective_level: Option<usize>,
+    /// `λ²` of every level.
+    damping: f64,
     /// Acceleration limits and the previous command (none by default).
     accel: Acceleration,
     /// The last tick's QP data, refreshed in place.
@@ -245,6 +264,7 @@ impl Stage {
             objectives: Vec::new(),
             bounds,
             objective_level: None,
+            damping: DEFAULT_DAMPING,
             accel: Acceleration::default(),
             built: StageQp::default(),
             work: Workspace::default(),
@@ -364,6 +384,26 @@ impl Stage {
         }
     }
 
+    /// Damps every priority level by `λ² = damping` ([`StageQp::qp_into`];
+    /// default [`DEFAULT_DAMPING`]); 0 solves each level exactly, which
+    /// leaves a level's answer free along its tasks' null space and
+    /// unbounded near their singularities. Refused unless finite and ≥ 0.
+    pub fn set_damping(&mut self, damping: f64) -> Result<(), StageError> {
+        if !(damping.is_finite() && damping >= 0.0) {
+            return Err(StageError::Damping {
+                stage: self.name.clone(),
+                damping,
+            });
+        }
+        self.damping = damping;
+        Ok(())
+    }
+
+    /// The damping `λ²` of every priority level.
+    pub fn damping(&self) -> f64 {
+        self.damping
+    }
+
     /// Optimises the objectives from priority `level` on (default: only at
     /// the last level of the soft tasks).
     pub fn set_objective_level(&mut self, level: usize) {
@@ -465,6 +505,7 @@ impl Stage {
         if built.levels.is_empty() {
             built.levels.push(0);
         }
+        built.damping = self.damping;
         built.objective_level = self
             .objective_level
             .unwrap_or(built.levels[built.levels.len() - 1]);
