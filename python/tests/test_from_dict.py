@@ -83,6 +83,11 @@ def test_dict_with_a_python_task():
     d["scenario"]["duration"] = 0.5
     summary = qpstack.run(d, tasks={"frame_distance": FrameDistance})
     assert summary["ticks"] == 100 and summary["failed_ticks"] == 0
+    # The motion measures of the command sent, as in summary.json.
+    motion = summary["motion"]
+    assert np.isfinite(motion["max_acceleration"]) and motion["max_acceleration"] >= 0.0
+    assert isinstance(motion["reversals"], int) and motion["reversals"] >= 0
+    assert motion["max_acceleration_joint"] in motion["joints"]
     a = qpstack.Controller.from_dict(d, tasks={"frame_distance": FrameDistance})
     b = qpstack.Controller.from_spec(EXAMPLES / "custom_task.ron", tasks={"frame_distance": FrameDistance})
     assert _worst(a, b, ticks=20, dt=0.005) <= 1e-12

@@ -391,7 +391,9 @@ fn solve_qp(
     writeln!(out, "{json}").map_err(|e| e.to_string())
 }
 
-/// The run's summary in a few lines: the paper's measures only where they apply.
+/// The run's summary in a few lines: the paper's measures only where they
+/// apply; the motion measures, with a `warning:` line when the command
+/// reverses.
 fn print_summary(out: &mut dyn Write, o: &RunOutput, dir: &std::path::Path) -> std::io::Result<()> {
     let s = &o.summary;
     writeln!(
@@ -445,6 +447,12 @@ fn print_summary(out: &mut dyn Write, o: &RunOutput, dir: &std::path::Path) -> s
             "  largest command change between ticks: {c:.4e} (over Δt: {:.4e} rad/s²)",
             c / s.dt
         )?;
+    }
+    if let Some(m) = &s.motion {
+        writeln!(out, "  {}", m.line())?;
+        if let Some(w) = m.warning() {
+            writeln!(out, "{w}")?;
+        }
     }
     writeln!(
         out,

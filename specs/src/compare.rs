@@ -1,5 +1,7 @@
 //! `qpstack compare`: several specs run on the first one's scenario, side
-//! by side: `comparison.json`, `comparison.md` and overlay plots.
+//! by side: `comparison.json`, `comparison.md` and overlay plots. Both
+//! files set the specs' motion measures side by side (largest acceleration,
+//! reversals, fraction of ticks at a velocity bound).
 
 use crate::load::load_spec;
 use crate::plots::{figure, Panel};
@@ -65,6 +67,7 @@ pub fn compare(
         runs.iter().map(|(n, o)| (n.as_str(), &o.summary)).collect();
     let json = serde_json::json!({
         "scenario_from": specs[0].display().to_string(),
+        "motion": motion_side_by_side(&runs)?,
         "specs": summaries,
     });
     let text = serde_json::to_string_pretty(&json).map_err(|e| e.to_string())?;
@@ -140,6 +143,24 @@ pub fn compare(
     Ok((table, summaries))
 }
 
+/// Each spec's motion measures without the per-joint ones (those are in
+/// its summary), by spec name.
+fn motion_side_by_side(
+    runs: &[(String, RunOutput)],
+) -> Result<BTreeMap<&str, serde_json::Value>, String> {
+    let mut side = BTreeMap::new();
+    for (name, o) in runs {
+        if let Some(m) = &o.summary.motion {
+            let mut v = serde_json::to_value(m).map_err(|e| e.to_string())?;
+            if let Some(fields) = v.as_object_mut() {
+                fields.remove("joints");
+            }
+            side.insert(name.as_str(), v);
+        }
+    }
+    Ok(side)
+}
+
 /// `v` formatted by `f`, or `—` where the measure does not apply.
 fn or_dash<T>(v: Option<T>, f: impl Fn(T) -> String) -> String {
     v.map_or_else(|| "—".into(), f)
@@ -148,16 +169,17 @@ fn or_dash<T>(v: Option<T>, f: impl Fn(T) -> String) -> String {
 /// The comparison table (markdown); `—` where a measure does not apply.
 pub fn markdown(runs: &[(String, RunOutput)]) -> String {
     let mut s = String::from(
-        "| spec | (12) 6-D mean | (12) 6-D std | (12) 3-D mean | (12) 3-D std | (9) left mean | (9) right mean | closed loop max (m, rad) | base disagreement mean | soft-limit violations | failed ticks | tick p50 (µs) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| spec | (12) 6-D mean | (12) 6-D std | (12) 3-D mean | (12) 3-D std | (9) left mean | (9) right mean | closed loop max (m, rad) | base disagreement mean | largest acceleration (joint) | reversals | ticks at a velocity bound | soft-limit violations | failed ticks | tick p50 (µs) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for (name, o) in runs {
         let m = &o.summary;
         let d6 = m.dual_arm_manipulability;
         let d3 = m.dual_arm_manipulability_translational;
         let arms = m.manipulability;
+        let motion = m.motion.as_ref();
         let _ = writeln!(
             s,
-            "| {name} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {name} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             or_dash(d6, |x| format!("{:.4e}", x.mean)),
             or_dash(d6, |x| format!("{:.2e}", x.std)),
             or_dash(d3, |x| format!("{:.4e}", x.mean)),
@@ -169,6 +191,15 @@ pub fn markdown(runs: &[(String, RunOutput)]) -> String {
                 c.translation_max, c.rotation_max
             )),
             or_dash(m.base_command_disagreement, |d| format!("{:.2e}", d.mean)),
+            or_dash(motion, |x| format!(
+                "{:.3e} ({})",
+                x.max_acceleration, x.max_acceleration_joint
+            )),
+            or_dash(motion, |x| x.reversals.to_string()),
+            or_dash(motion.and_then(|x| x.at_velocity_bound), |f| format!(
+                "{:.1} %",
+                100.0 * f
+            )),
             m.joint_limit_violations,
             m.failed_ticks,
             or_dash(m.tick_time_us, |p| format!("{:.0}", p.p50))

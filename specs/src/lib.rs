@@ -7,7 +7,8 @@
 //! (custom tasks from [`registry`], CSV tables by [`table`]); the
 //! [`controller`] a robot program drives; the kinematics report
 //! ([`kinematics_report`]) and QP problem files ([`problem_file`]); specs for synthetic serial
-//! chains ([`synthetic`]).
+//! chains ([`synthetic`]); the motion measures of a joint command
+//! ([`motion`]: accelerations, reversals, time at a velocity bound).
 //!
 //! With the default feature `cli`: the simulated scenario ([`scenario`],
 //! [`runner`], [`record`], [`summary`], [`output`], [`metrics`], [`plots`],
@@ -29,6 +30,7 @@ pub mod kinematics_report;
 pub mod load;
 #[cfg(feature = "cli")]
 pub mod metrics;
+pub mod motion;
 #[cfg(feature = "cli")]
 pub mod output;
 #[cfg(feature = "cli")]

@@ -386,8 +386,10 @@ fn draw<DB: DrawingBackend>(
 /// `fig5_constraints` (velocities, scores, obstacle distance and heights,
 /// with the obstacle's radius and the height limits).
 ///
-/// `limits` are the joints with finite soft limits, `(name, lower, upper,
-/// velocity limit)`; `grasp` says whether the spec has one. A run whose
+/// `limits` are the robot's joints, `(name, soft lower, soft upper,
+/// velocity limit)`, a limit a joint does not have infinite (a continuous
+/// joint's velocity is drawn, its position not); `grasp` says whether the
+/// spec has one. A run whose
 /// ticks all failed gets a `tasks` figure that says so and no other; one
 /// where some failed says how many under each title.
 pub fn plot_run(
@@ -576,8 +578,10 @@ fn task_figure(
     figure_noted(&dir.join("tasks"), &title, note, t, &panels)
 }
 
-/// Joint positions within their soft limits and velocities within their
-/// limits, both normalised to [-1, 1], with the limits drawn.
+/// Joint positions within their soft limits (the joints with both finite)
+/// and velocities within their limits (every joint with a finite one,
+/// continuous joints included), both normalised to [-1, 1], with the
+/// limits drawn.
 fn joint_figure(
     dir: &Path,
     name: &str,
@@ -589,12 +593,14 @@ fn joint_figure(
     let mut positions = Vec::new();
     let mut velocities = Vec::new();
     for (joint, lo, hi, vmax) in limits {
-        if let Some(q) = s.column(&format!("q/{joint}")) {
+        let bounded = lo.is_finite() && hi.is_finite() && hi > lo;
+        if let Some(q) = bounded.then(|| s.column(&format!("q/{joint}"))).flatten() {
             let mid = 0.5 * (lo + hi);
             let half = 0.5 * (hi - lo);
             positions.push((joint.clone(), q.iter().map(|x| (x - mid) / half).collect()));
         }
-        if let (Some(v), true) = (s.column(&format!("qd/{joint}")), vmax.is_finite()) {
+        let limited = vmax.is_finite() && *vmax > 0.0;
+        if let Some(v) = limited.then(|| s.column(&format!("qd/{joint}"))).flatten() {
             velocities.push((joint.clone(), v.iter().map(|x| x / vmax).collect()));
         }
     }
@@ -651,6 +657,33 @@ mod tests {
         assert!(std::fs::read(dir.join("tasks.png"))
             .unwrap()
             .starts_with(b"\x89PNG"));
+    }
+
+    #[test]
+    fn a_continuous_joint_has_its_velocity_drawn_and_no_position() {
+        let mut s = Timeseries::new(vec![
+            "t".into(),
+            "q/roll_joint".into(),
+            "qd/roll_joint".into(),
+            "q/elbow_joint".into(),
+            "qd/elbow_joint".into(),
+        ]);
+        for k in 0..10 {
+            let t = k as f64 * 0.1;
+            s.push(vec![t, 5.0 * t, 1.0, 0.1 * t, 0.1]);
+        }
+        let limits = [
+            ("roll_joint".into(), f64::NEG_INFINITY, f64::INFINITY, 2.0),
+            ("elbow_joint".into(), -1.0, 1.0, 1.0),
+        ];
+        let dir = scratch("continuous");
+        let t = s.column("t").unwrap();
+        assert!(joint_figure(&dir, "x", None, &s, &limits, &t).unwrap());
+        let svg = std::fs::read_to_string(dir.join("joints.svg")).unwrap();
+        // The legend names the elbow twice (both panels), the roll joint once.
+        let named = |n: &str| svg.lines().filter(|l| l.trim() == n).count();
+        assert_eq!(named("elbow_joint"), 2, "{svg}");
+        assert_eq!(named("roll_joint"), 1, "{svg}");
     }
 
     #[test]

@@ -12,6 +12,7 @@
 
 use crate::controller::Controller;
 use crate::load::{LoadedSpec, SpecError};
+use crate::motion::{MeteredJoint, MotionError, MotionMeter};
 use crate::output::RunFolder;
 pub use crate::record::Timeseries;
 use crate::record::{RecordedTask, Recorder, Sample};
@@ -35,6 +36,9 @@ pub enum RunError {
     /// The backend asked for is not built in.
     #[error("{0}")]
     Backend(#[from] crate::controller::ControllerError),
+    /// The motion measures could not take the command in.
+    #[error("{0}")]
+    Motion(#[from] MotionError),
     /// An output could not be written.
     #[error("cannot write {what}: {reason}")]
     Output {
@@ -70,8 +74,8 @@ pub struct RunOutput {
     pub series: Timeseries,
     /// The tasks recorded, in column order.
     pub tasks: Vec<RecordedTask>,
-    /// Robot variables with finite soft limits `(name, lower, upper,
-    /// velocity limit)`, for the joint plots.
+    /// Every robot variable `(name, soft lower, soft upper, velocity
+    /// limit)`, for the joint plots; a limit it does not have is infinite.
     pub limits: Vec<(String, f64, f64, f64)>,
     /// Whether the spec has a grasp (the paper's figures apply).
     pub grasp: bool,
@@ -172,6 +176,7 @@ pub fn run(
     // largest change between two ticks' commands.
     let mut sent: DVector<f64> = DVector::zeros(robot.len());
     let mut max_change: Option<f64> = None;
+    let mut motion = MotionMeter::new(metered_joints(&controller));
     for k in 0..ticks {
         if options.stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
             break;
@@ -245,6 +250,7 @@ pub fn run(
             .map(|i| (command[i] - sent[i]).abs())
             .fold(0.0, f64::max);
         max_change = Some(max_change.map_or(change, |m| m.max(change)));
+        motion.push(&v.as_slice()[robot.clone()], dt)?;
         sent.copy_from(&command);
         // Integrate the command (the robot's joints; the controller keeps χ).
         q += command * dt;
@@ -326,6 +332,7 @@ pub fn run(
             None
         },
         max_command_change: max_change,
+        motion: motion.finish(),
         joint_limit_violations: violations,
         failed_ticks: failed,
         first_failure,
@@ -336,10 +343,16 @@ pub fn run(
         overrides: options.overrides.clone(),
     };
     let world = controller.world();
-    let limits = recorder
-        .limited()
-        .iter()
-        .map(|&(i, lo, hi)| (world.column_name(i), lo, hi, world.limits(i).velocity))
+    let limits = world
+        .robot_columns()
+        .map(|i| {
+            let (lo, hi) = recorder
+                .limited()
+                .iter()
+                .find(|l| l.0 == i)
+                .map_or((f64::NEG_INFINITY, f64::INFINITY), |&(_, lo, hi)| (lo, hi));
+            (world.column_name(i), lo, hi, world.limits(i).velocity)
+        })
         .collect();
     let mut output = RunOutput {
         summary,
@@ -356,6 +369,39 @@ pub fn run(
         output.folder = Some(f.commit()?);
     }
     Ok(output)
+}
+
+/// The robot's joints as the motion measures see them, each with the hard
+/// velocity bound in force: the bound of the stage that solves it (its
+/// `velocity_limits` fraction of the URDF's limit), the mean of the bounds
+/// where several stages do (the command is the mean of theirs), none
+/// (infinite) where a stage leaves it unbounded or none solves it.
+fn metered_joints(controller: &Controller) -> Vec<MeteredJoint> {
+    let world = controller.world();
+    let stages = controller.stack().stages();
+    world
+        .robot_columns()
+        .map(|c| {
+            let (sum, n) = stages
+                .iter()
+                .filter_map(|s| {
+                    let k = s.columns().iter().position(|&x| x == c)?;
+                    s.bounds().get(k).map(|b| b.1)
+                })
+                .fold((0.0, 0usize), |(sum, n), b| (sum + b, n + 1));
+            let bound = if n == 0 {
+                f64::INFINITY
+            } else {
+                sum / n as f64
+            };
+            MeteredJoint {
+                name: world.column_name(c),
+                bound,
+                linear: world.state.tree().variable_joint(c).spec.kind
+                    == qpstack_core::JointKind::Prismatic,
+            }
+        })
+        .collect()
 }
 
 /// Writes the QP of a failed solve as `failures/tick_K.json` (replay it

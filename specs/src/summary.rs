@@ -174,6 +174,10 @@ pub struct Summary {
     /// every run; with acceleration limits at most `a Δt`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_command_change: Option<f64>,
+    /// The motion measures of the robot's joint command (see
+    /// [`crate::motion`]; absent when no tick ran).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub motion: Option<crate::motion::Motion>,
     /// Ticks × joints outside their soft limits.
     pub joint_limit_violations: usize,
     /// Ticks whose solve failed (the robot was stopped).

@@ -1,7 +1,7 @@
 //! Heap allocations counted per thread (the `allocation-counter` allocator,
 //! linked into this test binary only): the kinematics update and a
 //! steady-state tick of every shipped spec (dense backend,
-//! `Controller::step_into`) allocate nothing.
+//! `Controller::step_into`) and the motion meter's tick allocate nothing.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail by panicking
 
 use qpstack_core::jacobian::{JacobianKind, JointGroup};
@@ -95,4 +95,28 @@ fn a_steady_state_tick_of_every_shipped_spec_allocates_nothing() {
         report.push((spec, max));
     }
     assert!(report.iter().all(|(_, max)| *max == 0), "{report:?}");
+}
+
+#[test]
+fn the_motion_meter_allocates_nothing_per_tick() {
+    use qpstack_specs::motion::{MeteredJoint, MotionMeter};
+    let joints = (0..7)
+        .map(|i| MeteredJoint {
+            name: format!("j{i}"),
+            bound: 1.0,
+            linear: false,
+        })
+        .collect();
+    let mut meter = MotionMeter::new(joints);
+    let mut command = [0.0; 7];
+    let info = allocation_counter::measure(|| {
+        for k in 0..100 {
+            for (i, c) in command.iter_mut().enumerate() {
+                *c = if (k + i) % 2 == 0 { 1.0 } else { -1.0 };
+            }
+            meter.push(&command, 0.005).unwrap();
+        }
+    });
+    assert_eq!(info.count_total, 0, "{info:?}");
+    assert_eq!(meter.finish().unwrap().reversals, 7 * 99);
 }

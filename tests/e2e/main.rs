@@ -9,11 +9,13 @@ mod dense_fixture;
 mod fuzz;
 mod generic_specs;
 mod kinematics_cmd;
+mod motion_measures;
 mod paper_claims;
 mod properties;
 mod reliability;
 mod replay_page;
 mod run_cmd;
+mod smooth_motion;
 mod solve_qp_cmd;
 mod spec_errors;
 

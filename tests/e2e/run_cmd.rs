@@ -87,6 +87,7 @@ fn every_shipped_spec_runs_and_writes_its_outputs() {
             "base_command_disagreement",
             "joint_limit_violations",
             "tick_time_us",
+            "motion",
         ] {
             assert!(summary.get(key).is_some(), "{name}: summary.{key}");
         }
@@ -154,9 +155,23 @@ fn compare_writes_a_table_json_and_overlay_plots() {
             .unwrap();
     for name in ["pr2_vkc", "pr2_master_slave"] {
         assert_eq!(json["specs"][name]["ticks"], 50, "{name}");
+        // The motion measures side by side, each as in the spec's summary.
+        let motion = &json["motion"][name];
+        let own = &json["specs"][name]["motion"];
+        for key in ["max_acceleration", "reversals", "at_velocity_bound"] {
+            assert!(
+                motion[key].is_number() && motion[key] == own[key],
+                "{name}: {key}"
+            );
+        }
+        assert!(motion.get("joints").is_none(), "{name}");
     }
     let table = std::fs::read_to_string(dir.join("comparison.md")).unwrap();
     assert!(table.contains("| pr2_vkc |") && table.contains("| pr2_master_slave |"));
+    assert!(
+        table.contains("| largest acceleration (joint) | reversals | ticks at a velocity bound |"),
+        "{table}"
+    );
     assert!(is_png(&dir.join("comparison_dual_arm_manipulability.png")));
     assert!(is_png(&dir.join("comparison_manipulability.png")));
     // The overlay any specs get, the specs as its legend.
