@@ -121,7 +121,7 @@ fn a_soft_equality_is_the_weighted_least_squares_it_should_be() {
         Regularisation::new("reg", cols.clone(), lambda).unwrap(),
     ));
     let r = solve_stage(&mut stage, &w);
-    // min w‖Gx − b‖² + ½λ‖x‖² + wλ_d²‖x‖² (the level's damping, its heaviest
+    // min w‖Gx − b‖² + ½λ‖x‖² + wλ_d²‖x‖² (the level's damping, its lightest
     // task's weight times λ_d²)  ⇒  (2w GᵀG + (λ + 2wλ_d²) I) x = 2w Gᵀb.
     let (g, b) = rows(&mut reach(&w), &w, &cols, 2.0);
     let diagonal = lambda + 2.0 * weight * DEFAULT_DAMPING;

@@ -119,13 +119,14 @@ impl StageQp {
     /// Every other row of a lower level is widened by the accuracy rule
     /// (1e-7), so `x*` stays feasible despite the backend's tolerance.
     ///
-    /// Every level is damped: its cost gains `w_max λ² ‖z‖² = w_max λ² ‖x − x*‖²`,
-    /// `w_max` the heaviest weight of the level's own soft tasks (1 when it
+    /// Every level is damped: its cost gains `w_min λ² ‖z‖² = w_min λ² ‖x − x*‖²`,
+    /// `w_min` the lightest weight of the level's own soft tasks (1 when it
     /// has none), `λ² =` [`damping`](Self::damping). For a task of weight
-    /// `w_max` this is damped least squares with damping `λ`: a direction of
-    /// singular value `σ` of its gradient is followed at `σ²/(σ² + λ²)` and
-    /// never faster than `1/(2λ)` times the task's rate, and the level has one
-    /// answer, which moves continuously with the state.
+    /// `w_min` this is damped least squares with damping `λ` (a heavier task
+    /// sees less): a direction of singular value `σ` of its gradient is
+    /// followed at `σ²/(σ² + λ²)` and never faster than `1/(2λ)` times the
+    /// task's rate, and the level has one answer, which moves continuously
+    /// with the state.
     pub fn qp_into(
         &self,
         index: usize,
@@ -202,7 +203,7 @@ impl StageQp {
             }
         }
         let width = k + slacks;
-        let heaviest = self
+        let lightest = self
             .constraints
             .iter()
             .enumerate()
@@ -210,9 +211,9 @@ impl StageQp {
                 Role::Cost(w) | Role::SlackRows(w) => Some(w),
                 _ => None,
             })
-            .fold(None, |m: Option<f64>, w| Some(m.map_or(w, |m| m.max(w))));
-        // ½zᵀ(2μI)z = μ‖z‖² with μ = w_max λ².
-        let damping = 2.0 * self.damping * heaviest.unwrap_or(1.0);
+            .fold(None, |m: Option<f64>, w| Some(m.map_or(w, |m| m.min(w))));
+        // ½zᵀ(2μI)z = μ‖z‖² with μ = w_min λ².
+        let damping = 2.0 * self.damping * lightest.unwrap_or(1.0);
         problem.reshape(width, rows);
         if scratch.rows.len() < self.constraints.len() {
             scratch
@@ -749,11 +750,11 @@ mod tests {
     }
 
     #[test]
-    fn every_level_is_damped_by_its_heaviest_weight_times_lambda_squared() {
+    fn every_level_is_damped_by_its_lightest_weight_times_lambda_squared() {
         let mut s = stage_qp();
         s.damping = 0.01;
         let exact = stage_qp();
-        // Level 0: the soft equality of weight 2 is its heaviest task, μ = 2·2·0.01.
+        // Level 0: the soft equality of weight 2 is its only soft task, μ = 2·2·0.01.
         let (damped, plain) = (
             s.qp(0, &Held::none(3), &DVector::zeros(3)).unwrap(),
             exact.qp(0, &Held::none(3), &DVector::zeros(3)).unwrap(),
