@@ -119,8 +119,14 @@ impl QpSolver for Clarabel {
         // Tight tolerances first; an interior point can stall short of them
         // on degenerate problems (a singular P, redundant rows), and its
         // stalled iterate can be far from the optimum. Then loosen, by 10×
-        // at a time down to 1e-8, and report `AlmostSolved`.
+        // at a time down to 1e-8, and report `AlmostSolved`. Before
+        // loosening, the tight tolerance is tried once more without Ruiz
+        // equilibration: on the priority levels' nearly singular KKT systems
+        // the scaling itself can cause the stall (an arms level of
+        // `pr2_vkc` stalls with it and converges to 3e-13 in 11 iterations
+        // without it), and a loosened answer can be 1e-4 off.
         let mut tolerance = s.tol_gap.min(s.tol_feas);
+        let mut equilibrate = true;
         let mut iterations = 0;
         let time_limit = || SolveError::TimeLimit {
             backend: "clarabel",
@@ -143,6 +149,7 @@ impl QpSolver for Clarabel {
                 tol_feas: tolerance.max(s.tol_feas),
                 max_iter: s.max_iter,
                 verbose: false,
+                equilibrate_enable: equilibrate,
                 ..DefaultSettings::default()
             };
             let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
@@ -152,6 +159,14 @@ impl QpSolver for Clarabel {
             let tight = tolerance <= s.tol_gap.min(s.tol_feas);
             let status = match solver.solution.status {
                 SolverStatus::Solved if tight => QpStatus::Solved,
+                SolverStatus::AlmostSolved
+                | SolverStatus::InsufficientProgress
+                | SolverStatus::MaxIterations
+                    if tight && equilibrate =>
+                {
+                    equilibrate = false;
+                    continue;
+                }
                 SolverStatus::Solved | SolverStatus::AlmostSolved => QpStatus::AlmostSolved,
                 SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
                     return Err(SolveError::Infeasible {
@@ -168,6 +183,7 @@ impl QpSolver for Clarabel {
                 SolverStatus::InsufficientProgress | SolverStatus::MaxIterations
                     if tolerance < LOOSEST =>
                 {
+                    equilibrate = true;
                     tolerance *= 10.0;
                     continue;
                 }

@@ -14,6 +14,14 @@ use std::time::{Duration, Instant};
 /// The loosest tolerance a solve that ran out of iterations continues at.
 const LOOSEST: f64 = 1e-6;
 
+/// Iterations between OSQP's adaptations of its step ρ. OSQP's own default
+/// (0) times the interval by the set-up's wall clock, so the same problem
+/// converges in 275 iterations on one run and not in 50 000 on the next; a
+/// fixed interval makes every solve repeatable. A solve that does not
+/// converge is set up again with the second one (a base level of
+/// `pr2_constraints` fails at 25 and converges at 10 and at 50).
+const ADAPTIVE_RHO_INTERVALS: [u32; 2] = [50, 10];
+
 /// OSQP's stand-in for an infinite bound.
 const OSQP_INFINITY: f64 = 1e30;
 
@@ -79,40 +87,97 @@ impl QpSolver for Osqp {
 
     fn solve(&mut self, qp: &QpProblem) -> Result<QpSolution, SolveError> {
         let start = Instant::now();
-        let failed = |reason: String| SolveError::Failed {
-            backend: "osqp",
-            reason,
-            problem: Box::new(qp.clone()),
-        };
         let (n, m) = (qp.n(), qp.m());
         let p = dense_csc(qp.p()).into_upper_tri();
         let a = dense_csc(qp.a());
         let q: Vec<f64> = qp.q().iter().copied().collect();
         let (l, u) = (clamp(qp.l()), clamp(qp.u()));
-        match &mut self.workspace {
+        let warm = match &mut self.workspace {
             Some((problem, wn, wm)) if *wn == n && *wm == m => {
-                problem.update_P_A(p, a);
+                problem.update_P_A(p.clone(), a.clone());
                 problem.update_lin_cost(&q);
                 problem.update_bounds(&l, &u);
+                true
             }
-            slot => {
-                let s = &self.settings;
-                let settings = Settings::default()
-                    .eps_abs(s.eps)
-                    .eps_rel(s.eps)
-                    .eps_prim_inf(s.eps)
-                    .eps_dual_inf(s.eps)
-                    .max_iter(s.max_iter)
-                    .polish(s.polish)
-                    .polish_refine_iter(10)
-                    .verbose(false);
-                let problem = Problem::new(p, &q, a, &l, &u, &settings)
-                    .map_err(|e| failed(format!("set-up: {e}")))?;
-                *slot = Some((problem, n, m));
-            }
+            _ => false,
+        };
+        let [first, second] = ADAPTIVE_RHO_INTERVALS;
+        if !warm {
+            let problem = self.set_up(qp, p.clone(), &q, a.clone(), &l, &u, first)?;
+            self.workspace = Some((problem, n, m));
         }
+        let mut outcome = self.iterate(qp, start);
+        if matches!(outcome, Err(SolveError::Failed { .. })) {
+            // Once more from a fresh workspace (no warm start) with the
+            // other adaptation interval.
+            self.workspace = Some((self.set_up(qp, p, &q, a, &l, &u, second)?, n, m));
+            outcome = self.iterate(qp, start);
+        }
+        let (x, status, iterations) = match outcome {
+            Ok(v) => v,
+            Err(e) => {
+                // A failed solve leaves no good warm start.
+                self.workspace = None;
+                return Err(e);
+            }
+        };
+        let x = DVector::from_vec(x);
+        Ok(QpSolution {
+            objective: qp.objective(&x),
+            x,
+            status,
+            iterations,
+            solve_time: start.elapsed(),
+        })
+    }
+}
+
+impl Osqp {
+    /// A fresh OSQP workspace for `qp`'s data, adapting ρ every
+    /// `rho_interval` iterations.
+    #[allow(clippy::too_many_arguments)] // OSQP's own set-up data, and ρ's interval
+    fn set_up(
+        &self,
+        qp: &QpProblem,
+        p: CscMatrix<'static>,
+        q: &[f64],
+        a: CscMatrix<'static>,
+        l: &[f64],
+        u: &[f64],
+        rho_interval: u32,
+    ) -> Result<Problem, SolveError> {
+        let s = &self.settings;
+        let settings = Settings::default()
+            .eps_abs(s.eps)
+            .eps_rel(s.eps)
+            .eps_prim_inf(s.eps)
+            .eps_dual_inf(s.eps)
+            .max_iter(s.max_iter)
+            .polish(s.polish)
+            .polish_refine_iter(10)
+            .adaptive_rho_interval(Some(rho_interval))
+            .verbose(false);
+        Problem::new(p, q, a, l, u, &settings).map_err(|e| SolveError::Failed {
+            backend: "osqp",
+            reason: format!("set-up: {e}"),
+            problem: Box::new(qp.clone()),
+        })
+    }
+
+    /// Runs the workspace's ADMM iterations on `qp` (already loaded):
+    /// `x`, its status and the iterations, or why there is none.
+    fn iterate(
+        &mut self,
+        qp: &QpProblem,
+        start: Instant,
+    ) -> Result<(Vec<f64>, QpStatus, u32), SolveError> {
+        let failed = |reason: String| SolveError::Failed {
+            backend: "osqp",
+            reason,
+            problem: Box::new(qp.clone()),
+        };
         let Some((problem, _, _)) = self.workspace.as_mut() else {
-            unreachable!("the workspace was set up just above");
+            return Err(failed("no workspace was set up".into()));
         };
         // On ill-conditioned problems ADMM may not reach the tight tolerance
         // in the iteration limit: continue from where it stopped at 10×
@@ -173,21 +238,6 @@ impl QpSolver for Osqp {
             problem.update_eps_abs(tight);
             problem.update_eps_rel(tight);
         }
-        let (x, status) = match outcome {
-            Ok(v) => v,
-            Err(e) => {
-                // A failed solve leaves no good warm start.
-                self.workspace = None;
-                return Err(e);
-            }
-        };
-        let x = DVector::from_vec(x);
-        Ok(QpSolution {
-            objective: qp.objective(&x),
-            x,
-            status,
-            iterations,
-            solve_time: start.elapsed(),
-        })
+        outcome.map(|(x, status)| (x, status, iterations))
     }
 }

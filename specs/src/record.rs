@@ -45,7 +45,8 @@ pub struct Sample<'a> {
 type Extract = Box<dyn Fn(&Sample) -> f64>;
 
 /// A stage's status column: 0 solved, 1 degraded (a lower priority level
-/// failed and the higher levels' answer was sent), 2 failed.
+/// failed and the higher levels' answer was sent, or a backend only almost
+/// solved a level), 2 failed.
 pub fn status(tick: Option<&Tick>, stage: usize) -> f64 {
     match tick.map(|t| &t.stack.stages[stage]) {
         None => 2.0,

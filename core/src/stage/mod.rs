@@ -26,7 +26,7 @@
 //! 0) first. Each level minimises only its own slacks; their optimal values
 //! are then held (the rows become `G_x x ⋈ b' − ν*`) while lower levels are
 //! optimised. Every level is damped ([`Stage::set_damping`]): its cost gains
-//! `w_max λ² ‖x − x*‖²` (damped least squares per level, as in Escande,
+//! `w_min λ² ‖x − x*‖²` (damped least squares per level, as in Escande,
 //! Mansard and Wieber's hierarchical QP), so it has one answer, continuous
 //! in the state, even where its tasks' gradients are singular or leave a
 //! null space; lower levels hold that damped answer. The objectives join at the last level, or from a level set
@@ -34,7 +34,7 @@
 //! task makes the tasks strictly more important than the objectives).
 
 use crate::constraint::ConstraintRule;
-use crate::qp::{QpError, QpSolution, QpSolver, SolveError};
+use crate::qp::{QpError, QpProblem, QpSolution, QpSolver, QpStatus, SolveError};
 use crate::task::{Context, Objective, Task, TaskError};
 use crate::world::{Variables, World};
 use nalgebra::{DMatrix, DVector};
@@ -199,8 +199,8 @@ pub enum StageError {
 }
 
 /// The damping `λ²` of every priority level unless a stage sets its own
-/// ([`Stage::set_damping`]): `λ = 0.01`, in the units of the level's heaviest
-/// task per unit velocity.
+/// ([`Stage::set_damping`]): `λ = 0.01`, in the units of the level's
+/// lightest task per unit velocity.
 pub const DEFAULT_DAMPING: f64 = 1e-4;
 
 /// One QP over named variables; see the module docs.
@@ -232,6 +232,8 @@ struct Workspace {
     held: Held,
     /// Each priority level's QP, rewritten every tick.
     levels: Vec<LevelQp>,
+    /// How many of `levels` the last tick wrote.
+    written: usize,
 }
 
 impl Stage {
@@ -404,6 +406,18 @@ impl Stage {
         self.damping
     }
 
+    /// The QP of each priority level solved at the last tick, highest first
+    /// (a level left with no variable to choose is skipped): to inspect a
+    /// level, dump it, or hand it to another backend.
+    pub fn level_problems(&self) -> impl Iterator<Item = &QpProblem> {
+        self.work
+            .levels
+            .iter()
+            .take(self.work.written)
+            .map(|l| &l.problem)
+            .filter(|p| p.n() > 0)
+    }
+
     /// Optimises the objectives from priority `level` on (default: only at
     /// the last level of the soft tasks).
     pub fn set_objective_level(&mut self, level: usize) {
@@ -554,6 +568,7 @@ impl Stage {
         x.as_mut_slice().fill(0.0);
         let mut solved = 0;
         let mut degraded = None;
+        self.work.written = 0;
         for ((index, &level), level_qp) in
             built.levels.iter().enumerate().zip(&mut self.work.levels)
         {
@@ -563,6 +578,7 @@ impl Stage {
                     stage: self.name.clone(),
                     source,
                 })?;
+            self.work.written = index + 1;
             if level_qp.problem.n() == 0 {
                 // Higher levels pinned every variable: nothing left to choose.
                 continue;
@@ -572,6 +588,11 @@ impl Stage {
             }
             let solution = &mut out.solutions[solved];
             match solver.solve_into(&level_qp.problem, solution) {
+                Ok(()) if solution.status == QpStatus::AlmostSolved => {
+                    degraded.get_or_insert_with(|| {
+                        format!("level {level}: {} only almost solved it", solver.name())
+                    });
+                }
                 Ok(()) => {}
                 // A lower level that fails keeps what the higher ones found:
                 // their tasks hold, only the lower goals go unoptimised.

@@ -40,7 +40,8 @@ pub struct StageResult {
     /// The backend's answer per priority level solved.
     pub solutions: Vec<QpSolution>,
     /// Set when a lower priority level failed and the stage kept the higher
-    /// levels' solution: which level, and why.
+    /// levels' solution, or when a backend only almost solved a level
+    /// (`QpStatus::AlmostSolved`): the first such level, and why.
     pub degraded: Option<String>,
     /// Time to update and evaluate the tasks and objectives.
     pub build_time: Duration,
