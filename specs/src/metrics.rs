@@ -13,7 +13,7 @@
 //! the units of (9), and equals (9) when the two ellipsoids coincide. The 6-D
 //! version mixes m/s and rad/s; the 3-D one uses the translational rows.
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 use qpstack_core::jacobian::{JacobianKind, JointGroup, Manipulability};
 use qpstack_core::spatial::{rotation_log, Pose};
 use qpstack_core::{Frame, Grasp, KinematicTree, LinkId, World};
@@ -38,8 +38,17 @@ pub fn ball_samples(dim: usize, count: usize) -> Vec<DVector<f64>> {
         .collect()
 }
 
+/// Volumes this close (as a ratio) blend the two estimates (see
+/// [`ellipsoid_intersection`]).
+const BLEND: f64 = 1.1;
+
 /// `vol(E₁ ∩ E₂) / vol(unit ball)` for `E_i = {x : xᵀM_i⁻¹x ≤ 1}`, estimated
-/// with `samples` (see the module docs). 0 if either ellipsoid is flat.
+/// with `samples` (see the module docs): mapped into the smaller ellipsoid,
+/// exact when it lies inside the other. Within 10 % of equal volumes the
+/// estimates from both sides are blended linearly in `ln(v₁/v₂)`, so the
+/// measure does not jump when the two arms' volumes cross (the samples of
+/// one side against the other's differ by their sampling error). 0 if either
+/// ellipsoid is flat.
 pub fn ellipsoid_intersection(
     m1: &DMatrix<f64>,
     m2: &DMatrix<f64>,
@@ -49,24 +58,31 @@ pub fn ellipsoid_intersection(
         return 0.0;
     };
     let (v1, v2) = (c1.determinant().sqrt(), c2.determinant().sqrt());
-    let (small, large, volume) = if v1 <= v2 {
-        (&c1, &c2, v1)
-    } else {
-        (&c2, &c1, v2)
+    // The weight of the estimate from E₁: 1 when E₁ is the smaller by 10 % or more.
+    let w1 = (0.5 - 0.5 * ((v1 / v2).ln() / BLEND.ln())).clamp(0.0, 1.0);
+    let from = |small: &Cholesky<f64, Dyn>, large: &Cholesky<f64, Dyn>, volume: f64| {
+        let l = small.l();
+        let inside = samples
+            .iter()
+            .filter(|u| {
+                let x = &l * *u;
+                // xᵀ M⁻¹ x = ‖L⁻¹x‖² with M = LLᵀ.
+                large
+                    .l()
+                    .solve_lower_triangular(&x)
+                    .is_some_and(|y| y.norm_squared() <= 1.0)
+            })
+            .count();
+        volume * inside as f64 / samples.len() as f64
     };
-    let l = small.l();
-    let inside = samples
-        .iter()
-        .filter(|u| {
-            let x = &l * *u;
-            // xᵀ M⁻¹ x = ‖L⁻¹x‖² with M = LLᵀ.
-            large
-                .l()
-                .solve_lower_triangular(&x)
-                .is_some_and(|y| y.norm_squared() <= 1.0)
-        })
-        .count();
-    volume * inside as f64 / samples.len() as f64
+    let mut v = 0.0;
+    if w1 > 0.0 {
+        v += w1 * from(&c1, &c2, v1);
+    }
+    if w1 < 1.0 {
+        v += (1.0 - w1) * from(&c2, &c1, v2);
+    }
+    v
 }
 
 /// The robot variables between `reference` and `tip` (the arm), in root-to-tip order.
@@ -218,6 +234,21 @@ mod tests {
         let s6 = ball_samples(6, 2000);
         let m6 = diag(&[2.0, 1.0, 0.5, 3.0, 0.2, 1.0]);
         assert!((ellipsoid_intersection(&m6, &m6, &s6) - m6.determinant().sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_measure_does_not_jump_where_the_volumes_cross() {
+        // Two crossing ellipsoids of equal volume, one scaled by 1 ± 1e-12:
+        // which is the smaller flips, the estimate must not.
+        let samples = ball_samples(6, 4096);
+        let a = diag(&[2.0, 0.5, 1.0, 0.3, 1.5, 0.8]);
+        let b = diag(&[0.5, 2.0, 1.0, 1.5, 0.3, 0.8]);
+        let at = |s: f64| ellipsoid_intersection(&a, &(&b * s), &samples);
+        let (below, above) = (at(1.0 - 1e-12), at(1.0 + 1e-12));
+        assert!(
+            (below - above).abs() <= 1e-9 * below,
+            "{below} below, {above} above"
+        );
     }
 
     #[test]

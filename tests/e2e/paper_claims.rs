@@ -159,8 +159,29 @@ fn fig3_the_two_velocity_norms_differ_by_convention_not_by_method() {
 
 #[test]
 fn coordination_8_both_grippers_follow_the_vkc_velocity_to_the_solver_tolerance() {
-    // Velocity level exactly as (8): no drift correction in stage 2.
-    let overrides: Vec<String> = [
+    // Exact levels: (8) holds to the accuracy rule; the rows hold to 1e-7,
+    // the angular rows carry E ≈ ½I.
+    let exact = coordination_mismatch(&["stages.arms.damping=0".into()]);
+    assert!(
+        exact < 1e-6,
+        "exact: largest |J_i q̇_i − J_tv χ̇| = {exact:e}"
+    );
+    // Damped (the default, λ = 0.01 for the coordinations, the level's
+    // lightest tasks): what the damping leaves along the arms' weakest
+    // directions, 1.1e-4 over these 300 ticks; the gains close it at the
+    // position level (the closed-loop error of REPRODUCTION.md).
+    let damped = coordination_mismatch(&[]);
+    assert!(
+        damped < 2e-4,
+        "damped: largest |J_i q̇_i − J_tv χ̇| = {damped:e}"
+    );
+    assert!(damped > exact, "the damping is what moves it");
+}
+
+/// The largest `|J_i q̇_i − J_tv χ̇|` over 300 ticks of `pr2_vkc` at the
+/// velocity level exactly as (8): no drift correction in stage 2.
+fn coordination_mismatch(extra: &[String]) -> f64 {
+    let mut overrides: Vec<String> = [
         "closed_loop_orientation",
         "closed_loop_translation",
         "coordination_left",
@@ -169,6 +190,7 @@ fn coordination_8_both_grippers_follow_the_vkc_velocity_to_the_solver_tolerance(
     .iter()
     .map(|t| format!("stages.arms.tasks.{t}.gain=0"))
     .collect();
+    overrides.extend(extra.iter().cloned());
     let spec = load("pr2_vkc", &overrides);
     let mut controller = Controller::from_spec(&spec, &Registry::new()).unwrap();
     let wrench = Scenario::new(&spec, "test").unwrap().wrench;
@@ -195,8 +217,7 @@ fn coordination_8_both_grippers_follow_the_vkc_velocity_to_the_solver_tolerance(
         }
         q += tick.joint_velocities() * dt;
     }
-    // Rows hold to the accuracy rule, 1e-7; the angular rows carry E ≈ ½I.
-    assert!(worst < 1e-6, "largest |J_i q̇_i − J_tv χ̇| = {worst:e}");
+    worst
 }
 
 #[test]
