@@ -167,6 +167,13 @@ impl QpSolver for Clarabel {
                     equilibrate = false;
                     continue;
                 }
+                // The retry without equilibration counts only where it
+                // solved: otherwise loosen, equilibrated again.
+                _ if !equilibrate => {
+                    equilibrate = true;
+                    tolerance *= 10.0;
+                    continue;
+                }
                 SolverStatus::Solved | SolverStatus::AlmostSolved => QpStatus::AlmostSolved,
                 SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
                     return Err(SolveError::Infeasible {
@@ -183,7 +190,6 @@ impl QpSolver for Clarabel {
                 SolverStatus::InsufficientProgress | SolverStatus::MaxIterations
                     if tolerance < LOOSEST =>
                 {
-                    equilibrate = true;
                     tolerance *= 10.0;
                     continue;
                 }
