@@ -52,6 +52,14 @@ fn declared_limits(loaded: &LoadedSpec) -> BTreeMap<String, f64> {
     limits
 }
 
+/// `x ≤ limit` to rounding; NaN is not.
+fn at_most(x: f64, limit: f64) -> bool {
+    matches!(
+        x.partial_cmp(&(limit * (1.0 + 1e-9))),
+        Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
+    )
+}
+
 /// What is wrong with a run's motion, if anything.
 fn unsmooth(what: &str, loaded: &LoadedSpec, out: &RunOutput) -> Option<String> {
     let s = &out.summary;
@@ -68,7 +76,7 @@ fn unsmooth(what: &str, loaded: &LoadedSpec, out: &RunOutput) -> Option<String> 
     // The first command's jump from rest is bounded only where the spec
     // declares acceleration limits (the start, reported apart).
     if let Some(limit) = declared.get(&m.start_acceleration_joint) {
-        if !(m.start_acceleration <= limit * (1.0 + 1e-9)) {
+        if !at_most(m.start_acceleration, *limit) {
             return Some(format!(
                 "{what}: {} starts at {} (limit {limit})",
                 m.start_acceleration_joint, m.start_acceleration
@@ -77,8 +85,7 @@ fn unsmooth(what: &str, loaded: &LoadedSpec, out: &RunOutput) -> Option<String> 
     }
     for (joint, j) in &m.joints {
         let limit = declared.get(joint).copied().unwrap_or(MAX_ACCELERATION);
-        // NaN fails too.
-        if !(j.max_acceleration <= limit * (1.0 + 1e-9)) {
+        if !at_most(j.max_acceleration, limit) {
             return Some(format!(
                 "{what}: {joint} accelerates at {} (limit {limit}) at t = {} s",
                 j.max_acceleration, j.max_acceleration_time
