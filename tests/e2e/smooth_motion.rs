@@ -168,7 +168,8 @@ fn the_backends_follow_one_trajectory_along_the_20_s_pr2_vkc_run() {
     let column = |out: &RunOutput, name: &str| out.series.column(name).unwrap();
     for backend in Backend::built().filter(|b| *b != Backend::Dense) {
         let other = run_with(&loaded, backend);
-        assert_eq!(other.summary.failed_ticks, 0);
+        assert_eq!(other.summary.failed_ticks, 0, "{}", backend.name());
+        assert_eq!(other.summary.degraded_ticks, 0, "{}", backend.name());
         let (a, b) = (
             column(&dense, "dual_arm_manipulability"),
             column(&other, "dual_arm_manipulability"),
