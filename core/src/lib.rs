@@ -21,6 +21,7 @@ pub mod constraint;
 pub mod error;
 pub mod fd;
 pub mod jacobian;
+pub mod numeric;
 pub mod qp;
 pub mod spatial;
 pub mod stage;

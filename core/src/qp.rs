@@ -244,14 +244,17 @@ impl QpProblem {
         (0..self.n()).fold(0.0, |s, j| s + self.a[(row, j)] * x[j])
     }
 
-    /// The largest constraint violation `max(l − Ax, Ax − u, 0)` (without allocating).
+    /// The largest constraint violation `max(l − Ax, Ax − u, 0)` (without
+    /// allocating); NaN when a row of `Ax` is NaN, so no check passes it.
     pub fn violation(&self, x: &DVector<f64>) -> f64 {
-        (0..self.m())
-            .map(|i| {
-                let ax = self.row_dot(i, x);
+        crate::numeric::worst((0..self.m()).map(|i| {
+            let ax = self.row_dot(i, x);
+            if ax.is_nan() {
+                f64::NAN
+            } else {
                 (self.l[i] - ax).max(ax - self.u[i]).max(0.0)
-            })
-            .fold(0.0, f64::max)
+            }
+        }))
     }
 }
 
@@ -565,5 +568,20 @@ mod tests {
         let x = DVector::from_vec(vec![1.0, 2.0]);
         assert_eq!(qp.objective(&x), 0.5 * 5.0 + 1.0 - 2.0);
         assert_eq!(qp.violation(&x), 2.0);
+    }
+
+    #[test]
+    fn a_nan_answer_violates_every_check() {
+        let (p, q, a, l, u) = ok();
+        let qp = QpProblem::new(p, q, a, l, u).unwrap();
+        for at in 0..2 {
+            let mut x = DVector::from_vec(vec![0.0, 0.0]);
+            x[at] = f64::NAN;
+            // `NaN.max(0.0)` is 0: the fold used to read a NaN answer as feasible.
+            assert!(qp.violation(&x).is_nan(), "NaN at {at}");
+        }
+        let x = DVector::from_vec(vec![f64::INFINITY, 0.0]);
+        let v = qp.violation(&x);
+        assert!(v.is_nan() || v == f64::INFINITY, "an infinite answer: {v}");
     }
 }

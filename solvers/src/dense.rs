@@ -46,6 +46,7 @@
 //! `LU` to the last bit.
 
 use nalgebra::{DMatrix, DVector};
+use qpstack_core::numeric::nan_max;
 use qpstack_core::{QpProblem, QpSolution, QpSolver, QpStatus, SolveError};
 use std::time::{Duration, Instant};
 
@@ -1550,8 +1551,14 @@ fn violation(data: &Scaled, qp: &QpProblem, x: &DVector<f64>, ax: &mut DVector<f
     let (l, u) = (qp.l(), qp.u());
     data.a_mul(qp.a(), x, ax);
     (0..qp.m())
-        .map(|i| (l[i] - ax[i]).max(ax[i] - u[i]).max(0.0))
-        .fold(0.0, f64::max)
+        .map(|i| {
+            if ax[i].is_nan() {
+                f64::NAN
+            } else {
+                (l[i] - ax[i]).max(ax[i] - u[i]).max(0.0)
+            }
+        })
+        .fold(0.0, nan_max)
 }
 
 /// The first optimality condition the answer `x` (of the equilibrated
