@@ -6,6 +6,7 @@
 
 use crate::error::KinematicsError;
 use crate::jacobian::{JacobianKind, JointGroup};
+use crate::numeric::nan_max;
 use crate::spatial::{rotation_log, stack, Pose};
 use crate::state::KinematicState;
 use crate::task::{Context, Inputs, Task, TaskError};
@@ -227,11 +228,10 @@ pub fn check_frame_jacobians(
             settings.step,
             kind,
         );
-        worst = worst.max(compare(
-            &to_dmatrix(&analytic),
-            &numeric,
-            settings.tolerance,
-        )?);
+        worst = nan_max(
+            worst,
+            compare(&to_dmatrix(&analytic), &numeric, settings.tolerance)?,
+        );
         let derivatives = state.jacobian_derivatives(frame, reference, kind, group);
         let numeric = numerical_jacobian(
             |x| {
@@ -245,7 +245,10 @@ pub fn check_frame_jacobians(
             // Column k of the numerical Jacobian of vec(J) is vec(∂J/∂x_k).
             let col = numeric.column(k);
             let numeric_dk = DMatrix::from_column_slice(6, group.len(), col.as_slice());
-            worst = worst.max(compare(&to_dmatrix(dk), &numeric_dk, settings.tolerance)?);
+            worst = nan_max(
+                worst,
+                compare(&to_dmatrix(dk), &numeric_dk, settings.tolerance)?,
+            );
         }
     }
     Ok(worst)

@@ -331,6 +331,7 @@ pub fn quaternion_error(actual: &Rotation3<f64>, desired: &Rotation3<f64>) -> Ve
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::numeric::NanAmax;
     use proptest::prelude::*;
 
     fn arb_twist(scale: f64) -> impl Strategy<Value = Twist> {
@@ -342,8 +343,8 @@ mod tests {
     }
 
     fn close(a: &Pose, b: &Pose, tol: f64) -> bool {
-        (a.rotation.matrix() - b.rotation.matrix()).amax() < tol
-            && (a.translation - b.translation).amax() < tol
+        (a.rotation.matrix() - b.rotation.matrix()).nan_amax() < tol
+            && (a.translation - b.translation).nan_amax() < tol
     }
 
     proptest! {
@@ -354,17 +355,17 @@ mod tests {
             prop_assert!(close(&(a * Pose::identity()), &a, 1e-15));
             // The rotation stays orthonormal under composition.
             let r = (a * b).rotation.into_inner();
-            prop_assert!((r.transpose() * r - Matrix3::identity()).amax() < 1e-12);
+            prop_assert!((r.transpose() * r - Matrix3::identity()).nan_amax() < 1e-12);
         }
 
         #[test]
         fn adjoint_is_a_homomorphism(a in arb_pose(), b in arb_pose(), x in arb_twist(2.0)) {
-            prop_assert!(((a * b).adjoint() - a.adjoint() * b.adjoint()).amax() < 1e-11);
-            prop_assert!((a.adjoint_inverse() * a.adjoint() - Matrix6::identity()).amax() < 1e-11);
-            prop_assert!((a.transform_twist(&x) - a.adjoint() * x).amax() < 1e-12);
+            prop_assert!(((a * b).adjoint() - a.adjoint() * b.adjoint()).nan_amax() < 1e-11);
+            prop_assert!((a.adjoint_inverse() * a.adjoint() - Matrix6::identity()).nan_amax() < 1e-11);
+            prop_assert!((a.transform_twist(&x) - a.adjoint() * x).nan_amax() < 1e-12);
             // Ad_g ξ = (g ξ̂ g⁻¹)^∨.
             let conj = a.to_homogeneous() * hat(&x) * a.inverse().to_homogeneous();
-            prop_assert!((vee(&conj) - a.adjoint() * x).amax() < 1e-11);
+            prop_assert!((vee(&conj) - a.adjoint() * x).nan_amax() < 1e-11);
         }
 
         #[test]
@@ -373,7 +374,7 @@ mod tests {
             let spatial_power = a.transform_wrench(&h).dot(&a.transform_twist(&x));
             prop_assert!((body_power - spatial_power).abs() < 1e-10);
             let inv_t = a.adjoint_inverse().transpose();
-            prop_assert!((a.transform_wrench(&h) - inv_t * h).amax() < 1e-11);
+            prop_assert!((a.transform_wrench(&h) - inv_t * h).nan_amax() < 1e-11);
         }
 
         #[test]
@@ -386,24 +387,24 @@ mod tests {
         #[test]
         fn bracket_is_the_commutator(a in arb_twist(2.0), b in arb_twist(2.0), c in arb_twist(2.0), g in arb_pose()) {
             let comm = hat(&a) * hat(&b) - hat(&b) * hat(&a);
-            prop_assert!((vee(&comm) - bracket(&a, &b)).amax() < 1e-12);
-            prop_assert!((bracket(&a, &b) + bracket(&b, &a)).amax() < 1e-12);
-            prop_assert!((ad(&a) * b - bracket(&a, &b)).amax() < 1e-12);
+            prop_assert!((vee(&comm) - bracket(&a, &b)).nan_amax() < 1e-12);
+            prop_assert!((bracket(&a, &b) + bracket(&b, &a)).nan_amax() < 1e-12);
+            prop_assert!((ad(&a) * b - bracket(&a, &b)).nan_amax() < 1e-12);
             // Jacobi identity.
             let jacobi = bracket(&a, &bracket(&b, &c)) + bracket(&b, &bracket(&c, &a)) + bracket(&c, &bracket(&a, &b));
-            prop_assert!(jacobi.amax() < 1e-11);
+            prop_assert!(jacobi.nan_amax() < 1e-11);
             // Ad is a Lie-algebra automorphism.
             let lhs = g.transform_twist(&bracket(&a, &b));
             let rhs = bracket(&g.transform_twist(&a), &g.transform_twist(&b));
-            prop_assert!((lhs - rhs).amax() < 1e-10);
+            prop_assert!((lhs - rhs).nan_amax() < 1e-10);
         }
 
         #[test]
         fn half_rotation_squares_back(a in arb_pose()) {
             let h = half_rotation(&a.rotation);
-            prop_assert!(((h * h).matrix() - a.rotation.matrix()).amax() < 1e-9);
+            prop_assert!(((h * h).matrix() - a.rotation.matrix()).nan_amax() < 1e-9);
             let near = half_rotation_near(&a.rotation, &h);
-            prop_assert!(((near * near).matrix() - a.rotation.matrix()).amax() < 1e-9);
+            prop_assert!(((near * near).matrix() - a.rotation.matrix()).nan_amax() < 1e-9);
         }
     }
 
@@ -414,7 +415,10 @@ mod tests {
             let r = Rotation3::from_scaled_axis(k * theta);
             let w = rotation_log(&r);
             let back = Rotation3::from_scaled_axis(w);
-            assert!((back.matrix() - r.matrix()).amax() < 1e-12, "θ = {theta}");
+            assert!(
+                (back.matrix() - r.matrix()).nan_amax() < 1e-12,
+                "θ = {theta}"
+            );
         }
     }
 
@@ -450,7 +454,7 @@ mod tests {
         let r = g.rotation.matrix();
         let inv = g.adjoint_inverse();
         let expected_top_right = -(r.transpose() * skew(&g.translation));
-        assert!((inv.fixed_view::<3, 3>(0, 3) - expected_top_right).amax() < 1e-14);
-        assert!((inv.fixed_view::<3, 3>(0, 0) - r.transpose()).amax() < 1e-15);
+        assert!((inv.fixed_view::<3, 3>(0, 3) - expected_top_right).nan_amax() < 1e-14);
+        assert!((inv.fixed_view::<3, 3>(0, 0) - r.transpose()).nan_amax() < 1e-15);
     }
 }

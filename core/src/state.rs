@@ -267,6 +267,7 @@ impl KinematicState {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::numeric::NanAmax;
     use crate::tree::JointSpec;
     use nalgebra::Rotation3;
 
@@ -304,7 +305,7 @@ mod tests {
         let p = s.world_from(tip).translation;
         assert!((p - Vector3::new(a.cos(), a.sin(), 0.0)).norm() < 1e-15);
         let rot = Rotation3::from_axis_angle(&Vector3::z_axis(), a + b);
-        assert!((s.world_from(tip).rotation.matrix() - rot.matrix()).amax() < 1e-15);
+        assert!((s.world_from(tip).rotation.matrix() - rot.matrix()).nan_amax() < 1e-15);
         let all = JointGroup::all(&tree);
         let j = s.jacobian(tip, tree.root(), JacobianKind::OriginAligned, &all);
         // d/dq of (cos a, sin a): only joint 1 moves the tip origin (joint 2 sits at the tip).

@@ -5,6 +5,7 @@
 
 use nalgebra::{Rotation3, Vector3};
 use qpstack_core::collision::{distance, Proximity, Shape};
+use qpstack_core::numeric::nan_max;
 use qpstack_core::spatial::Pose;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -217,7 +218,7 @@ fn every_pair_of_kinds_matches_brute_force_sampling() {
                 let p = distance(&a, &ga, &b, &gb);
                 let sampled = check(&a, &ga, &b, &gb, &p, &what);
                 if p.distance >= 0.0 {
-                    worst_gap = worst_gap.max(sampled - p.distance);
+                    worst_gap = nan_max(worst_gap, sampled - p.distance);
                     // Touching: b moved by d n towards a.
                     let touching = Pose::new(gb.rotation, gb.translation + p.normal * p.distance);
                     let t = distance(&a, &ga, &b, &touching);

@@ -8,6 +8,7 @@ use qpstack_core::fd::{
     check_frame_jacobians, compare, numerical_jacobian, numerical_twist_jacobian, to_dmatrix,
     FdSettings,
 };
+use qpstack_core::numeric::NanAmax;
 use qpstack_core::tree::MimicSpec;
 use qpstack_core::*;
 use rand::{Rng, SeedableRng};
@@ -137,7 +138,7 @@ fn kinds_are_related_by_the_adjoint() {
     let spatial = s.jacobian(f, r, JacobianKind::Spatial, &all);
     let body = s.jacobian(f, r, JacobianKind::Body, &all);
     // Appendix I: J_bv = Ad_{g_bv} J^v_bv.
-    assert!((g.adjoint() * &body - &spatial).amax() < 1e-12);
+    assert!((g.adjoint() * &body - &spatial).nan_amax() < 1e-12);
 }
 
 #[test]
@@ -207,7 +208,7 @@ fn branch_jacobian_is_the_concatenation_of_its_parts() {
         &arm.jacobian(&s, JacobianKind::Spatial),
     );
     assert_eq!(branch.group().len(), 5);
-    assert!((b1 - branch.jacobian(&s, JacobianKind::Spatial)).amax() < 1e-12);
+    assert!((b1 - branch.jacobian(&s, JacobianKind::Spatial)).nan_amax() < 1e-12);
 }
 
 #[test]
@@ -243,7 +244,7 @@ fn virtual_chain_jacobian_derivatives_and_inverse() {
         let g = vkc.forward(&chi).unwrap();
         let back = vkc.inverse(&g, Some(&chi)).unwrap();
         assert!(
-            (back - DVector::from_vec(chi.clone())).amax() < 1e-9,
+            (back - DVector::from_vec(chi.clone())).nan_amax() < 1e-9,
             "seed {seed}"
         );
         // Reproduction note 6: (9) of J_tv is |cos χ_pitch|.
@@ -312,8 +313,8 @@ fn virtual_end_effector_is_the_midpoint_with_the_half_rotation() {
     // Going from F_e1 to F_v is the same rotation as going from F_v to F_e2.
     let a = e1.rotation.inverse() * fv.rotation;
     let b = fv.rotation.inverse() * e2.rotation;
-    assert!((a.matrix() - b.matrix()).amax() < 1e-12);
-    assert!((half.matrix() - a.matrix()).amax() < 1e-15);
+    assert!((a.matrix() - b.matrix()).nan_amax() < 1e-12);
+    assert!((half.matrix() - a.matrix()).nan_amax() < 1e-15);
     // Facing grippers (a relative half turn) stay continuous when tracked.
     let facing = Pose::new(
         e1.rotation * Rotation3::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI),
@@ -321,5 +322,5 @@ fn virtual_end_effector_is_the_midpoint_with_the_half_rotation() {
     );
     let (_, h0) = virtual_end_effector(&e1, &facing, None);
     let (_, h1) = virtual_end_effector(&e1, &facing, Some(&h0));
-    assert!((h0.matrix() - h1.matrix()).amax() < 1e-12);
+    assert!((h0.matrix() - h1.matrix()).nan_amax() < 1e-12);
 }

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import qpstack
+from checks import max_abs_diff, nan_max
 from conftest import SPECS
 
 
@@ -37,7 +38,7 @@ def test_tick_equals_rust_run(cli, tmp_path):
         tick = c.step(q, t)
         qd = tick["joint_velocities"]
         assert qd.dtype == np.float64 and qd.shape == (6,)
-        worst = max(worst, float(np.max(np.abs(qd - rust_qd))))
+        worst = nan_max(worst, max_abs_diff(qd, rust_qd))
         q = q + qd * dt
     assert worst <= 1e-12, worst
 
@@ -87,8 +88,8 @@ def test_pr2_vkc_20s_loop_reproduces_run():
         h = np.array([a * math.sin(2.0 * math.pi * t / p) for a, p in zip(amplitude, period)])
         tick = c.step(q, t, h)
         now = _relative(c, left, right)
-        translation = max(translation, float(np.linalg.norm(now[:3, 3] - start[:3, 3])))
-        rotation = max(rotation, _rotation_angle(start[:3, :3].T @ now[:3, :3]))
+        translation = nan_max(translation, float(np.linalg.norm(now[:3, 3] - start[:3, 3])))
+        rotation = nan_max(rotation, _rotation_angle(start[:3, :3].T @ now[:3, :3]))
         q = q + tick["joint_velocities"] * dt
     assert summary["ticks"] == 4000
     err = summary["closed_loop_error"]

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import qpstack
+import checks
 from conftest import EXAMPLES
 from pytasks import FrameDistance
 
@@ -37,7 +38,7 @@ def test_python_task_equals_rust_task(custom_task_example, tmp_path):
     assert "qd/l_shoulder_pan_joint" in got[0] and "arms/squeeze/value" in got[0]
     timing = {"kinematics_us", "tick_us", "arms/solve_us"}
     assert timing <= set(want[0])
-    worst = max(abs(float(g[k]) - float(w[k])) for g, w in zip(got, want) for k in w if k not in timing)
+    worst = checks.worst(abs(float(g[k]) - float(w[k])) for g, w in zip(got, want) for k in w if k not in timing)
     assert worst <= 1e-12, worst
     rust_summary = json.loads((rust / "summary.json").read_text())
     for s in (rust_summary, summary):

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import qpstack
+from checks import max_abs_diff, nan_max
 from conftest import EXAMPLES, ROOT, SPECS
 from pytasks import FrameDistance
 
@@ -45,7 +46,7 @@ def _worst(a, b, ticks=200, dt=0.002, wrench=None):
     for k in range(ticks):
         qa = a.step(q, k * dt, wrench)["joint_velocities"]
         qb = b.step(q, k * dt, wrench)["joint_velocities"]
-        worst = max(worst, float(np.max(np.abs(qa - qb))))
+        worst = nan_max(worst, max_abs_diff(qa, qb))
         q = q + qb * dt
     return worst
 

@@ -4,6 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail by panicking
 
 use qpstack_core::fd::{check_frame_jacobians, compare, numerical_jacobian, FdSettings};
+use qpstack_core::numeric::NanAmax;
 use qpstack_core::*;
 use qpstack_robots::*;
 use rand::{Rng, SeedableRng};
@@ -250,11 +251,11 @@ fn the_full_pr2_description_loads_and_agrees_with_the_shipped_model() {
                 b.world_from(full.link(g).unwrap()),
             );
             assert!(
-                (pa.translation - pb.translation).amax() < 1e-12,
+                (pa.translation - pb.translation).nan_amax() < 1e-12,
                 "seed {seed} {g}"
             );
             assert!(
-                (pa.rotation.matrix() - pb.rotation.matrix()).amax() < 1e-12,
+                (pa.rotation.matrix() - pb.rotation.matrix()).nan_amax() < 1e-12,
                 "seed {seed} {g}"
             );
         }

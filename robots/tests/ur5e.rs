@@ -5,6 +5,7 @@
 
 use nalgebra::{Matrix3, Matrix4, Vector3};
 use qpstack_core::fd::{check_frame_jacobians, FdSettings};
+use qpstack_core::numeric::NanAmax;
 use qpstack_core::*;
 use qpstack_robots::*;
 use rand::{Rng, SeedableRng};
@@ -75,8 +76,8 @@ fn tree_tool(tree: &Arc<KinematicTree>, q: &[f64]) -> (Matrix3<f64>, Vector3<f64
 fn assert_matches_dh(tree: &Arc<KinematicTree>, q: &[f64], what: &str) {
     let t = dh_tool(q);
     let (r, p) = tree_tool(tree, q);
-    let dp = (p - t.fixed_view::<3, 1>(0, 3)).amax();
-    let dr = (r - t.fixed_view::<3, 3>(0, 0)).amax();
+    let dp = (p - t.fixed_view::<3, 1>(0, 3)).nan_amax();
+    let dr = (r - t.fixed_view::<3, 3>(0, 0)).nan_amax();
     assert!(dp < 1e-9, "{what}: position off by {dp:e} at q = {q:?}");
     assert!(dr < 1e-9, "{what}: rotation off by {dr:e} at q = {q:?}");
 }
@@ -88,11 +89,11 @@ fn tool0_is_the_dh_flange_at_zero_and_at_random_configurations() {
     // q = 0, by hand: the arm stretched along −x, flange pointing along −y.
     let (r, p) = tree_tool(&tree, &[0.0; 6]);
     assert!(
-        (p - Vector3::new(-0.8172, -0.2329, 0.0628)).amax() < 1e-12,
+        (p - Vector3::new(-0.8172, -0.2329, 0.0628)).nan_amax() < 1e-12,
         "{p}"
     );
     let expected = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0);
-    assert!((r - expected).amax() < 1e-12, "{r}");
+    assert!((r - expected).nan_amax() < 1e-12, "{r}");
     assert_matches_dh(&tree, &[0.0; 6], "q = 0");
     for seed in 0..SEEDS {
         let mut rng = ChaCha8Rng::seed_from_u64(1000 + seed);
@@ -107,7 +108,7 @@ fn tool0_is_the_dh_flange_at_zero_and_at_random_configurations() {
         t *= dh(theta, a, d, alpha);
     }
     let (_, p) = tree_tool(&tree, &q);
-    assert!((p - t.fixed_view::<3, 1>(0, 3)).amax() > 1e-7);
+    assert!((p - t.fixed_view::<3, 1>(0, 3)).nan_amax() > 1e-7);
 }
 
 #[test]

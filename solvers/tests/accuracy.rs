@@ -6,6 +6,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail by panicking
 
 use nalgebra::{DMatrix, DVector};
+use qpstack_core::numeric::nan_max;
+use qpstack_core::numeric::NanAmax;
 use qpstack_core::{QpProblem, QpSolution, QpSolver, QpStatus, SolveError};
 use qpstack_solvers::{guard::Guarded, Backend, Limits};
 use rand::{Rng, SeedableRng};
@@ -73,25 +75,25 @@ fn kkt_errors(qp: &QpProblem, x: &DVector<f64>) -> (f64, f64, f64) {
                 continue;
             }
             let slack = sign * (ax[r] - b);
-            primal = primal.max(-slack / size(r, b));
+            primal = nan_max(primal, -slack / size(r, b));
             if slack.abs() <= 1e-9 * size(r, b) {
                 active.push((r, sign));
             }
         }
     }
     let g = qp.p() * x + qp.q();
-    let scale = (qp.p() * x).amax().max(qp.q().amax()).max(1e-300);
+    let scale = (qp.p() * x).nan_amax().max(qp.q().nan_amax()).max(1e-300);
     if active.is_empty() {
-        return (primal, g.amax() / scale, 0.0);
+        return (primal, g.nan_amax() / scale, 0.0);
     }
     // g = Σ y·sign·aᵣ with y ≥ 0 on every active side.
     let n_mat = DMatrix::from_fn(qp.n(), active.len(), |i, j| {
         active[j].1 * a[(active[j].0, i)]
     });
     let y = n_mat.clone().svd(true, true).solve(&g, 1e-13).unwrap();
-    let scale = scale.max((&n_mat * &y).amax());
-    let stationarity = (&n_mat * &y - &g).amax() / scale;
-    let y_max = y.amax().max(1e-300);
+    let scale = nan_max(scale, (&n_mat * &y).nan_amax());
+    let stationarity = (&n_mat * &y - &g).nan_amax() / scale;
+    let y_max = y.nan_amax().max(1e-300);
     let dual = active
         .iter()
         .zip(y.iter())
@@ -251,7 +253,7 @@ fn dense_is_exact_or_fails_on_badly_scaled_and_nearly_singular_problems() {
                     .map(|c| c.solve(&problem).map(|c| c.objective))
             );
             if kkt < 1e-7 {
-                worst_kkt = worst_kkt.max(kkt);
+                worst_kkt = nan_max(worst_kkt, kkt);
             } else {
                 only_as_good += 1;
             }
@@ -266,7 +268,7 @@ fn dense_is_exact_or_fails_on_badly_scaled_and_nearly_singular_problems() {
                         s.objective,
                         c.objective
                     );
-                    worst_gap = worst_gap.max(gap.abs());
+                    worst_gap = nan_max(worst_gap, gap.abs());
                     compared += 1;
                 }
             }

@@ -4,6 +4,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail by panicking
 
 use nalgebra::{DMatrix, DVector};
+use qpstack_core::numeric::nan_max;
+use qpstack_core::numeric::NanAmax;
 use qpstack_core::{QpProblem, QpSolver, SolveError};
 use qpstack_solvers::Backend;
 use rand::{Rng, SeedableRng};
@@ -78,7 +80,7 @@ fn every_backend_finds_the_known_optimum() {
             );
             // An interior-point method meets the rule above, but near degenerate
             // rows (active with a zero multiplier) its x is only ~√tolerance exact.
-            let dx = (&s.x - &x_star).amax();
+            let dx = (&s.x - &x_star).nan_amax();
             assert!(
                 dx < 1e-4,
                 "{name} seed {seed}: |x − x*| = {dx:e} ({:?})",
@@ -89,7 +91,7 @@ fn every_backend_finds_the_known_optimum() {
             if name == "dense" {
                 assert!(dx < 1e-9, "dense seed {seed}: |x − x*| = {dx:e}");
             }
-            worst_dx = worst_dx.max(dx);
+            worst_dx = nan_max(worst_dx, dx);
         }
         eprintln!("{name}: worst |x − x*| over 200 QPs = {worst_dx:.2e}");
     }
@@ -155,7 +157,7 @@ fn a_backend_reused_across_ticks_of_one_size_answers_like_a_fresh_one() {
             let mut rng = ChaCha8Rng::seed_from_u64(1000 + tick % 3);
             let (qp, x_star) = known_qp(&mut rng, 12, 20);
             let s = warm.solve(&qp).unwrap();
-            let dx = (&s.x - &x_star).amax();
+            let dx = (&s.x - &x_star).nan_amax();
             assert!(dx < 1e-4, "{name} tick {tick}: |x − x*| = {dx:e}");
             let fresh = backend.solver().unwrap().solve(&qp).unwrap();
             let gap = (s.objective - fresh.objective).abs() / fresh.objective.abs().max(1.0);
@@ -228,5 +230,5 @@ fn a_panic_inside_a_backend_is_a_solve_error_and_the_next_solve_works() {
         other => panic!("{other}"),
     }
     let s = solver.solve(&qp).unwrap();
-    assert!((s.x - DVector::from_row_slice(&[-1.0, 1.0])).amax() < 1e-12);
+    assert!((s.x - DVector::from_row_slice(&[-1.0, 1.0])).nan_amax() < 1e-12);
 }

@@ -7,6 +7,8 @@ use crate::load::LoadedSpec;
 use crate::registry::Registry;
 use crate::runner::percentiles;
 use crate::scenario::Scenario;
+use qpstack_core::numeric::nan_max;
+use qpstack_core::numeric::NanAmax;
 use qpstack_solvers::Backend;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -163,17 +165,17 @@ pub fn bench(
                     .step_into(q.as_slice(), t, Some(&h), &mut shadow_tick)
                     .is_ok()
             {
-                let d = (&tick.stack.velocities - &shadow_tick.stack.velocities).amax();
-                max_command = max_command.max(d);
+                let d = (&tick.stack.velocities - &shadow_tick.stack.velocities).nan_amax();
+                max_command = nan_max(max_command, d);
             }
             for (_, qp) in c.stage_problems(&tick).map_err(|e| e.to_string())? {
                 let (Ok(mine), Ok(exact)) = (own.solve(&qp), reference.solve(&qp)) else {
                     continue;
                 };
-                max_dq = max_dq.max((&mine.x - &exact.x).amax());
+                max_dq = nan_max(max_dq, (&mine.x - &exact.x).nan_amax());
                 max_gap = max_gap
                     .max((mine.objective - exact.objective).abs() / exact.objective.abs().max(1.0));
-                max_violation = max_violation.max(qp.violation(&mine.x));
+                max_violation = nan_max(max_violation, qp.violation(&mine.x));
             }
             q += tick.joint_velocities() * dt;
         }

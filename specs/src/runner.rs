@@ -22,6 +22,7 @@ use crate::scenario::Scenario;
 pub use crate::summary::*;
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::DVector;
+use qpstack_core::numeric::nan_max;
 use qpstack_solvers::Backend;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -242,13 +243,13 @@ pub fn run(
                     r.value.norm()
                 };
                 last_reports[i] = Some((value, r.score, r.residual));
-                max_residual[i] = max_residual[i].max(r.residual);
+                max_residual[i] = nan_max(max_residual[i], r.residual);
             }
         }
         let command = v.rows(robot.start, robot.len());
         let change = (0..robot.len())
             .map(|i| (command[i] - sent[i]).abs())
-            .fold(0.0, f64::max);
+            .fold(0.0, nan_max);
         max_change = Some(max_change.map_or(change, |m| m.max(change)));
         motion.push(&v.as_slice()[robot.clone()], dt)?;
         sent.copy_from(&command);
@@ -323,7 +324,7 @@ pub fn run(
         manipulability,
         closed_loop_error,
         constraints,
-        base_command_disagreement: if paper || shared {
+        base_command_disagreement: if shared {
             disagreement.stats().map(|s| MeanMax {
                 mean: s.mean,
                 max: s.max,

@@ -164,9 +164,9 @@ pub struct Summary {
     pub closed_loop_error: Option<ClosedLoopError>,
     /// Per task name (`stage/task` where two stages share a name).
     pub constraints: BTreeMap<String, ConstraintEnd>,
-    /// Difference between the base commands of two stages: with a grasp
-    /// (0 with one base command, as the paper's table has it), or wherever
-    /// two stages solve one variable.
+    /// Difference between the base commands of two stages, wherever two
+    /// stages solve one variable (absent with one base command: there is
+    /// nothing to disagree).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub base_command_disagreement: Option<MeanMax>,
     /// The largest change of one joint's command from one tick to the next

@@ -5,6 +5,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail by panicking
 
 use qpstack_core::jacobian::{JacobianKind, JointGroup};
+use qpstack_core::numeric::NanAmax;
 use qpstack_specs::controller::Controller;
 use qpstack_specs::load::load_spec;
 use qpstack_specs::registry::Registry;
@@ -38,7 +39,7 @@ fn the_kinematics_update_and_a_gripper_jacobian_allocate_nothing() {
             .unwrap();
     });
     assert_eq!(info.count_total, 0, "{info:?}");
-    assert!(jac.amax() > 0.0);
+    assert!(jac.nan_amax() > 0.0);
 }
 
 /// The shipped specs, by file name.

@@ -2,6 +2,8 @@
 //! [`qpstack_specs::synthetic`]) pass `check` and track their moving target.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail by panicking
 
+use qpstack_core::numeric::nan_max;
+use qpstack_core::numeric::NanAmax;
 use qpstack_robots::synthetic::serial_chain_urdf;
 use qpstack_specs::controller::{Controller, Tick};
 use qpstack_specs::load::load_spec;
@@ -54,7 +56,7 @@ fn the_chains_specs_check_and_track_the_moving_target() {
                 .unwrap_or_else(|e| panic!("chain of {n}, tick {k}: {e}"));
             let v = tick.joint_velocities();
             assert!(v.iter().all(|v| v.abs() <= 2.0 + 1e-9), "{v}");
-            largest_speed = largest_speed.max(v.amax());
+            largest_speed = nan_max(largest_speed, v.nan_amax());
             q += v * dt;
         }
         // The tip follows the target moving at 2.4 cm/s: the joints move, and

@@ -9,6 +9,7 @@
 //! the pose (checked against central differences in `tests/trajectory.rs`).
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
+use qpstack_core::numeric::NanAmax;
 use qpstack_core::spatial::{rotation_log, stack, Pose, Twist};
 use std::f64::consts::TAU;
 use thiserror::Error;
@@ -366,7 +367,7 @@ fn check_finite(values: &[f64], what: &str) -> Result<(), TrajectoryError> {
 fn check_rotation(rotation: &Rotation3<f64>, what: &str) -> Result<(), TrajectoryError> {
     let r = rotation.matrix();
     check_finite(r.as_slice(), what)?;
-    let orthogonality = (r.transpose() * r - Matrix3::identity()).amax();
+    let orthogonality = (r.transpose() * r - Matrix3::identity()).nan_amax();
     let determinant = r.determinant();
     if orthogonality <= ROTATION_TOLERANCE && (determinant - 1.0).abs() <= ROTATION_TOLERANCE {
         Ok(())

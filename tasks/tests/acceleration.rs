@@ -6,6 +6,7 @@
 use nalgebra::{DVector, Vector3};
 use qpstack_core::constraint::{ConstraintRule, Relation};
 use qpstack_core::jacobian::JointGroup;
+use qpstack_core::numeric::nan_max;
 use qpstack_core::tree::{JointKind, JointLimits, JointSpec, KinematicTree};
 use qpstack_core::{
     Constraint, Context, Inputs, KinematicState, Pose, Stage, Task, Variables, World,
@@ -78,7 +79,7 @@ fn max_change(v: &[f64]) -> f64 {
     let first = v.first().map_or(0.0, |x| x.abs()); // from rest
     v.windows(2)
         .map(|p| (p[1] - p[0]).abs())
-        .fold(first, f64::max)
+        .fold(first, nan_max)
 }
 
 #[test]
@@ -90,7 +91,7 @@ fn the_command_changes_by_at_most_a_dt_and_the_joint_stops_before_its_limit() {
     let (q, v) = simulate(w, s, dt, 300);
     let change = max_change(&v);
     assert!(change <= a * dt + 1e-9, "largest change {change}");
-    let top = q.iter().fold(f64::NEG_INFINITY, |m, x| m.max(*x));
+    let top = q.iter().fold(f64::NEG_INFINITY, |m, x| nan_max(m, *x));
     // Stopped at the margin (0.95): the discrete-time braking bound never
     // lets it pass (the continuous √(2aD) would overshoot by about v Δt / 2).
     assert!(top <= 0.95 + 1e-9, "reached {top}");

@@ -9,6 +9,7 @@ mod common;
 use nalgebra::{DMatrix, DVector, Rotation3, Unit, Vector3};
 use qpstack_core::collision::{body_distance, distance_gradient, Body, Shape};
 use qpstack_core::fd::{check_task, compare, numerical_jacobian, FdSettings};
+use qpstack_core::numeric::nan_max;
 use qpstack_core::spatial::Pose;
 use qpstack_core::{Context, Inputs, KinematicState, Task, World};
 use qpstack_robots::{
@@ -89,7 +90,7 @@ fn self_collision_gradients_match_finite_differences() {
         let mut task = SelfCollision::with_pairs(tree, bodies, &pairs, everywhere()).unwrap();
         let e = check_task(&mut task, &w, &Inputs::at(0.3), settings())
             .unwrap_or_else(|e| panic!("seed {seed}: {e}"));
-        worst = worst.max(e);
+        worst = nan_max(worst, e);
     }
     println!("self-collision, every pair kind on the PR2: worst scaled FD error {worst:.2e}");
 }
@@ -190,7 +191,7 @@ fn world_collision_gradients_match_finite_differences_near_touching_and_parallel
             let mut task = task;
             let e = check_task(&mut task, &w, &Inputs::at(0.0), fd)
                 .unwrap_or_else(|e| panic!("seed {seed}, gap {gap}, tilt {tilt}: {e}"));
-            worst = worst.max(e);
+            worst = nan_max(worst, e);
         }
     }
     println!(
@@ -219,7 +220,8 @@ fn the_core_gradient_matches_finite_differences_of_the_distance() {
                 1e-6,
             );
             let analytic = DMatrix::from_row_slice(1, g.len(), g.as_slice());
-            worst = worst.max(
+            worst = nan_max(
+                worst,
                 compare(&analytic, &numeric, settings().tolerance)
                     .unwrap_or_else(|e| panic!("seed {seed}, pair ({i}, {j}): {e}")),
             );

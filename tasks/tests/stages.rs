@@ -7,6 +7,7 @@ mod common;
 use nalgebra::{DMatrix, DVector};
 use qpstack_core::constraint::{ConstraintRule, Relation};
 use qpstack_core::jacobian::JointGroup;
+use qpstack_core::numeric::NanAmax;
 use qpstack_core::spatial::{Pose, Wrench};
 use qpstack_core::{
     Constraint, Context, Frame, Inputs, Stack, Stage, StageError, Task, TaskError, Variables,
@@ -96,9 +97,9 @@ fn a_hard_equality_with_regularisation_gives_the_minimum_norm_solution() {
     let (g, b) = rows(&mut reach(&w), &w, &cols, 2.0);
     let expected = g.transpose() * (&g * g.transpose()).try_inverse().unwrap() * b;
     assert!(
-        (&r.velocities - &expected).amax() < 1e-8,
+        (&r.velocities - &expected).nan_amax() < 1e-8,
         "{}",
-        (&r.velocities - &expected).amax()
+        (&r.velocities - &expected).nan_amax()
     );
     assert!(r.tasks[0].active && r.tasks[0].score.is_none());
 }
@@ -130,10 +131,10 @@ fn a_soft_equality_is_the_weighted_least_squares_it_should_be() {
         .lu()
         .solve(&(g.transpose() * &b * (2.0 * weight)))
         .unwrap();
-    assert!((&r.velocities - &expected).amax() < 1e-8);
+    assert!((&r.velocities - &expected).nan_amax() < 1e-8);
     let slack = &b - &g * &expected;
     let report = &r.tasks[0];
-    assert!((&report.slack - &slack).amax() < 1e-8);
+    assert!((&report.slack - &slack).nan_amax() < 1e-8);
     assert!((report.score.unwrap() - weight * slack.norm()).abs() < 1e-7);
 }
 
@@ -195,14 +196,14 @@ fn a_higher_priority_level_is_held_and_the_lower_one_optimised_in_its_nullspace(
     let exact = solve_stage(&mut make((0, 1), 0.0), &w);
     assert_eq!(exact.solutions.len(), 2);
     assert!(
-        exact.tasks[0].slack.amax() < 1e-8,
+        exact.tasks[0].slack.nan_amax() < 1e-8,
         "level 0 kept: {}",
         exact.tasks[0].slack
     );
     // (any x₀ with G_a x₀ = b_a gives the same level-1 answer)
     let x0 = ga.transpose() * (&ga * ga.transpose()).lu().solve(&ba).unwrap();
     let expected = level_1(&x0, 0.0);
-    let gap = (&exact.velocities - &expected).amax();
+    let gap = (&exact.velocities - &expected).nan_amax();
     assert!(gap < 1e-6, "{gap}");
     // Damped levels: level 0 is the reach's damped least squares
     // x₀ = Gᵀ(GGᵀ + λ_d²)⁻¹b, which level 1 holds.
@@ -214,15 +215,15 @@ fn a_higher_priority_level_is_held_and_the_lower_one_optimised_in_its_nullspace(
             .unwrap();
     let held = &ba - &ga * &x0;
     assert!(
-        (&damped.tasks[0].slack - &held).amax() < 1e-8,
+        (&damped.tasks[0].slack - &held).nan_amax() < 1e-8,
         "level 0 held"
     );
-    let gap = (&damped.velocities - &level_1(&x0, DEFAULT_DAMPING)).amax();
+    let gap = (&damped.velocities - &level_1(&x0, DEFAULT_DAMPING)).nan_amax();
     assert!(gap < 1e-6, "{gap}");
     // On one level the two trade off: the reach is no longer met exactly.
     let flat = solve_stage(&mut make((0, 0), 0.0), &w);
     assert_eq!(flat.solutions.len(), 1);
-    assert!(flat.tasks[0].slack.amax() > 1e-3);
+    assert!(flat.tasks[0].slack.nan_amax() > 1e-3);
 }
 
 #[test]
@@ -263,7 +264,7 @@ fn a_soft_inequality_reports_its_slack_score_and_activity() {
     assert!((h.slack[0] + 0.1).abs() < 1e-7, "{}", h.slack);
     assert!((h.score.unwrap() - 20.0 * 0.1).abs() < 1e-6);
     assert!((h.residual - 0.1).abs() < 1e-12 && h.active);
-    assert!(r.velocities.amax() < 1e-8);
+    assert!(r.velocities.nan_amax() < 1e-8);
 }
 
 #[test]
@@ -322,7 +323,7 @@ fn a_later_stage_follows_what_an_earlier_one_solved() {
         .unwrap();
     let v = &r.velocities;
     assert!(
-        v.rows(17, 6).amax() > 1e-3,
+        v.rows(17, 6).nan_amax() > 1e-3,
         "the VKC moves: {}",
         v.rows(17, 6)
     );
@@ -334,14 +335,14 @@ fn a_later_stage_follows_what_an_earlier_one_solved() {
         * v;
     for f in carried_midpoints(&w, e1, e2) {
         let carried = w.jacobian(&f, torso).unwrap() * v;
-        assert!((carried - tip).amax() < 1e-6, "coordination (8) holds");
+        assert!((carried - tip).nan_amax() < 1e-6, "coordination (8) holds");
     }
     // And the VKC tip moves with the admittance twist in the world frame.
     let tip_world = w.jacobian(&Frame::VirtualTip { chain: vkc }, root).unwrap() * v;
     let g = w.pose(&Frame::VirtualTip { chain: vkc }, root).unwrap();
     let body = inputs.wrench / 20.0;
     let expected_v = g.rotation * body.fixed_rows::<3>(0);
-    assert!((tip_world.fixed_rows::<3>(0) - expected_v).amax() < 1e-6);
+    assert!((tip_world.fixed_rows::<3>(0) - expected_v).nan_amax() < 1e-6);
 }
 
 #[test]
@@ -386,7 +387,7 @@ fn two_stages_solving_the_same_joints_are_averaged_and_their_disagreement_report
         })
         .unwrap();
     let (a, b) = (&r.stages[0].velocities, &r.stages[1].velocities);
-    assert!(((a + b) * 0.5 - r.velocities.select_rows(&bcols)).amax() < 1e-12);
+    assert!(((a + b) * 0.5 - r.velocities.select_rows(&bcols)).nan_amax() < 1e-12);
     let d = r.disagreement.unwrap();
     assert!((d - (a - b).norm()).abs() < 1e-12 && d > 0.5);
 }

@@ -7,6 +7,7 @@ mod common;
 use nalgebra::{DMatrix, DVector, Vector3};
 use qpstack_core::fd::{check_task, numerical_jacobian, FdSettings};
 use qpstack_core::jacobian::{JacobianKind, JointGroup};
+use qpstack_core::numeric::NanAmax;
 use qpstack_core::spatial::{Pose, Twist, Wrench};
 use qpstack_core::{ChainId, Context, Frame, Inputs, Objective, Task, World};
 use qpstack_robots::{PR2_GRIPPERS, PR2_TORSO};
@@ -219,7 +220,7 @@ fn tasks_with_a_target_have_the_feed_forward_they_should() {
     t.update(&ctx).unwrap();
     let mut v = DVector::zeros(6);
     t.value(&ctx, &mut v).unwrap();
-    assert!(v.amax() < 1e-12);
+    assert!(v.nan_amax() < 1e-12);
     let mut dt = DVector::zeros(6);
     t.time_derivative(&ctx, &mut dt).unwrap();
     let r = start.rotation.inverse();
@@ -323,7 +324,7 @@ fn manipulability_objectives_have_the_gradient_of_9() {
             let mut h = DMatrix::zeros(w.width(), w.width());
             let mut g = DVector::zeros(w.width());
             o.accumulate(&ctx, &mut h, &mut g).unwrap();
-            assert!(h.amax() == 0.0);
+            assert!(h.nan_amax() == 0.0);
             // The linear term is −w ∇γ_m.
             let analytic = DMatrix::from_row_slice(1, w.width(), (g * (-1.0 / 1.5)).as_slice());
             qpstack_core::fd::compare(&analytic, &numeric, 1e-6)
@@ -414,7 +415,7 @@ fn a_set_target_is_followed_from_the_next_tick_with_its_twist_fed_forward() {
     t.update(&ctx).unwrap();
     let mut v = DVector::zeros(6);
     t.value(&ctx, &mut v).unwrap();
-    assert!(v.amax() < 1e-12, "on the new target: {v}");
+    assert!(v.nan_amax() < 1e-12, "on the new target: {v}");
     let mut dt = DVector::zeros(6);
     t.time_derivative(&ctx, &mut dt).unwrap();
     for k in 0..3 {
@@ -434,7 +435,7 @@ fn a_set_target_is_followed_from_the_next_tick_with_its_twist_fed_forward() {
     assert!(t.set_target(&pose, &Twist::from_element(f64::NAN)).is_err());
     t.update(&ctx).unwrap();
     t.value(&ctx, &mut v).unwrap();
-    assert!(v.amax() < 1e-12, "still on the last good target");
+    assert!(v.nan_amax() < 1e-12, "still on the last good target");
     // A task without a target says so.
     let mut closed = closed_loop_orientation(&w, n.e1, n.e2, n.torso);
     assert_eq!(

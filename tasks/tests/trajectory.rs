@@ -4,6 +4,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail by panicking
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
+use qpstack_core::numeric::nan_max;
+use qpstack_core::numeric::NanAmax;
 use qpstack_core::spatial::{rotation_log, Pose, Twist};
 use qpstack_tasks::{Circle, Interpolation, Trajectory, TrajectoryError, Waypoint, Waypoints};
 use std::f64::consts::{PI, TAU};
@@ -24,7 +26,7 @@ fn central_difference(traj: &Trajectory, t: f64) -> Twist {
 
 /// The worst entry of `twist − central difference` at `t`.
 fn twist_error(traj: &Trajectory, t: f64, twist: &Twist) -> f64 {
-    (twist - central_difference(traj, t)).amax()
+    (twist - central_difference(traj, t)).nan_amax()
 }
 
 /// Asserts the analytic twist matches central differences at every `times`.
@@ -39,7 +41,7 @@ fn assert_twist_matches(traj: &Trajectory, times: &[f64], label: &str) -> f64 {
             "{label}: t = {t}: twist {twist:?} vs central difference {:?} (error {e:.3e})",
             central_difference(traj, t)
         );
-        worst = worst.max(e);
+        worst = nan_max(worst, e);
     }
     worst
 }
@@ -54,8 +56,8 @@ fn times(a: f64, b: f64, n: usize, avoid: &[f64]) -> Vec<f64> {
 
 fn pose_distance(a: &Pose, b: &Pose) -> f64 {
     (a.translation - b.translation)
-        .amax()
-        .max((a.rotation.matrix() - b.rotation.matrix()).amax())
+        .nan_amax()
+        .max((a.rotation.matrix() - b.rotation.matrix()).nan_amax())
 }
 
 /// Four waypoints at uneven times, with large turns (one of 2.9 rad) about
@@ -233,7 +235,7 @@ fn cubic_stops_at_every_waypoint_and_linear_moves_at_constant_velocity() {
     for (i, w) in points.iter().enumerate() {
         assert_eq!(cubic.at(w.time).1, Twist::zeros(), "waypoint {i}");
         // Continuous: tiny just before the waypoint too.
-        assert!(cubic.at(w.time - 1e-9).1.amax() < 1e-7, "waypoint {i}");
+        assert!(cubic.at(w.time - 1e-9).1.nan_amax() < 1e-7, "waypoint {i}");
     }
     for (i, pair) in points.windows(2).enumerate() {
         let (a, b) = (&pair[0], &pair[1]);
@@ -245,28 +247,37 @@ fn cubic_stops_at_every_waypoint_and_linear_moves_at_constant_velocity() {
             let t = a.time + u * duration;
             let (pose, twist) = linear.at(t);
             assert!(
-                (twist.fixed_rows::<3>(0) - dp / duration).amax() < 1e-13,
+                (twist.fixed_rows::<3>(0) - dp / duration).nan_amax() < 1e-13,
                 "{i} {u}"
             );
-            assert!((twist.fixed_rows::<3>(3) - omega).amax() < 1e-13, "{i} {u}");
+            assert!(
+                (twist.fixed_rows::<3>(3) - omega).nan_amax() < 1e-13,
+                "{i} {u}"
+            );
             // Position p_i + u Δp; orientation R_i exp(u φ̂).
             let expected_p = a.pose.translation + dp * u;
-            assert!((pose.translation - expected_p).amax() < 1e-14, "{i} {u}");
+            assert!(
+                (pose.translation - expected_p).nan_amax() < 1e-14,
+                "{i} {u}"
+            );
             let expected_r = a.pose.rotation * Rotation3::from_scaled_axis(phi * u);
-            assert!((pose.rotation.matrix() - expected_r.matrix()).amax() < 1e-13);
+            assert!((pose.rotation.matrix() - expected_r.matrix()).nan_amax() < 1e-13);
         }
         // Cubic: s(¼) = 3/16 − 2/64 = 5/32, s(½) = ½, peak speed 1.5 Δp/Δt at u = ½.
         let (quarter, _) = cubic.at(a.time + 0.25 * duration);
         let expected = a.pose.translation + dp * (5.0 / 32.0);
         assert!(
-            (quarter.translation - expected).amax() < 1e-14,
+            (quarter.translation - expected).nan_amax() < 1e-14,
             "segment {i}"
         );
         let turned = rotation_log(&(a.pose.rotation.inverse() * quarter.rotation));
-        assert!((turned - phi * (5.0 / 32.0)).amax() < 1e-12, "segment {i}");
+        assert!(
+            (turned - phi * (5.0 / 32.0)).nan_amax() < 1e-12,
+            "segment {i}"
+        );
         let (_, mid) = cubic.at(a.time + 0.5 * duration);
-        assert!((mid.fixed_rows::<3>(0) - dp * (1.5 / duration)).amax() < 1e-13);
-        assert!((mid.fixed_rows::<3>(3) - omega * 1.5).amax() < 1e-12);
+        assert!((mid.fixed_rows::<3>(0) - dp * (1.5 / duration)).nan_amax() < 1e-13);
+        assert!((mid.fixed_rows::<3>(3) - omega * 1.5).nan_amax() < 1e-12);
     }
 }
 
@@ -299,16 +310,16 @@ fn circle_has_its_radius_plane_period_and_speed() {
     let start = Vector3::new(0.0, 2.0, 1.0);
     let u = (start - n * n.dot(&start)).normalize();
     let orientation = Rotation3::from_euler_angles(PI, 0.2, -0.5);
-    assert!((circle.normal() - n).amax() < 1e-14);
-    assert!((circle.start_direction() - u).amax() < 1e-14);
+    assert!((circle.normal() - n).nan_amax() < 1e-14);
+    assert!((circle.start_direction() - u).nan_amax() < 1e-14);
     let traj = Trajectory::Circle(circle);
     let speed = TAU * r / period;
 
-    assert!((traj.at(0.0).0.translation - (centre + u * r)).amax() < 1e-14);
+    assert!((traj.at(0.0).0.translation - (centre + u * r)).nan_amax() < 1e-14);
     let quarter = centre + n.cross(&u) * r;
-    assert!((traj.at(period / 4.0).0.translation - quarter).amax() < 1e-14);
+    assert!((traj.at(period / 4.0).0.translation - quarter).nan_amax() < 1e-14);
     let half = centre - u * r;
-    assert!((traj.at(period / 2.0).0.translation - half).amax() < 1e-14);
+    assert!((traj.at(period / 2.0).0.translation - half).nan_amax() < 1e-14);
 
     for t in times(-3.0, 7.0, 401, &[]) {
         let (pose, twist) = traj.at(t);
@@ -326,10 +337,13 @@ fn circle_has_its_radius_plane_period_and_speed() {
         assert_eq!(pose.rotation, orientation);
         assert_eq!(twist.fixed_rows::<3>(3).into_owned(), Vector3::zeros());
         let later = traj.at(t + period).0.translation;
-        assert!((later - pose.translation).amax() < 1e-14, "t = {t}: period");
+        assert!(
+            (later - pose.translation).nan_amax() < 1e-14,
+            "t = {t}: period"
+        );
         let half_later = traj.at(t + period / 2.0).0.translation;
         assert!(
-            (half_later - centre + offset).amax() < 1e-14,
+            (half_later - centre + offset).nan_amax() < 1e-14,
             "t = {t}: half period"
         );
     }
@@ -381,7 +395,7 @@ fn circle_rejects_bad_geometry() {
     assert!(reason.contains("non-zero direction"), "{reason}");
     // Not quite parallel is fine, and the start is projected onto the plane.
     let tilted = circle_with(0.1, 1.0, z, z + x * 1e-3).unwrap();
-    assert!((tilted.start_direction() - x).amax() < 1e-15);
+    assert!((tilted.start_direction() - x).nan_amax() < 1e-15);
 
     for (result, what) in [
         (circle_with(f64::NAN, 1.0, z, x), "radius"),

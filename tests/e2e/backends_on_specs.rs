@@ -1,6 +1,7 @@
-//! Every built backend reaches the same optimum on the stages of the
-//! shipped specs (objective to 1e-6 relative, constraints to 1e-7), through
-//! the library and through `qpstack solve-qp`.
+//! Every built backend reaches the same optimum on the stages of the five
+//! PR2 paper specs at 3 N (objective within 1e-6 · max(|f*|, 1) of the
+//! best, constraints to 1e-7), through the library and through `qpstack solve-qp`. (Every shipped
+//! spec's whole run on every backend: `smooth_motion.rs`.)
 
 use crate::{load, qpstack, scratch_dir};
 use qpstack_core::QpProblem;
@@ -31,7 +32,7 @@ fn stage_problems(name: &str) -> Vec<(String, QpProblem)> {
 }
 
 #[test]
-fn every_backend_finds_the_same_optimum_on_the_shipped_stages() {
+fn every_backend_finds_the_same_optimum_on_the_pr2_paper_stages_at_3_n() {
     let backends: Vec<_> = Backend::built().collect();
     let mut checked = 0;
     for name in [

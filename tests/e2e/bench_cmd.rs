@@ -11,7 +11,7 @@ fn bench_reports_every_backend_in_the_contract_format() {
         "bench",
         spec.to_str().unwrap(),
         "--ticks",
-        "20",
+        "300",
         "--json",
         json.to_str().unwrap(),
     ]);
@@ -24,7 +24,7 @@ fn bench_reports_every_backend_in_the_contract_format() {
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(report["spec"], "pr2_vkc");
-    assert_eq!(report["ticks"], 20);
+    assert_eq!(report["ticks"], 300);
     assert!(report["machine"].is_string());
     for (name, b) in report["backends"].as_object().unwrap() {
         for key in ["tick_us", "kinematics_us", "build_us", "solve_us"] {
@@ -40,9 +40,12 @@ fn bench_reports_every_backend_in_the_contract_format() {
             "{name} reaches the dense optimum"
         );
         assert!(b["max_violation"].as_f64().unwrap() < 1e-7, "{name}");
-        // The command sent, after every level, agrees with dense's on the same states.
+        // README: over 300 ticks, every level's answer and the command sent
+        // (after every level) agree with dense's on the same states to 1e-11.
+        let dq = b["max_abs_dq"].as_f64().unwrap();
+        assert!(dq < 1e-11, "{name}: level answers {dq:e} from dense's");
         let command = b["max_abs_command_diff"].as_f64().unwrap();
-        assert!(command < 1e-6, "{name}: command {command:e} from dense's");
+        assert!(command < 1e-11, "{name}: command {command:e} from dense's");
     }
     assert_eq!(report["backends"]["dense"]["max_abs_dq"], 0.0);
     assert_eq!(report["backends"]["dense"]["max_abs_command_diff"], 0.0);

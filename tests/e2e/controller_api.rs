@@ -3,6 +3,7 @@
 
 use crate::{load, scratch_dir};
 use nalgebra::Vector6;
+use qpstack_core::numeric::nan_max;
 use qpstack_specs::controller::{Controller, ControllerError};
 use qpstack_specs::load::load_spec;
 use qpstack_specs::registry::Registry;
@@ -160,7 +161,7 @@ fn a_controller_built_from_code_follows_a_target_set_between_ticks() {
         let tick = c.step(q.as_slice(), t, None).unwrap();
         let report = tick.report(handle).unwrap();
         if t > 0.5 {
-            worst_late = worst_late.max(report.value.norm());
+            worst_late = nan_max(worst_late, report.value.norm());
         }
         q += tick.joint_velocities() * dt;
     }

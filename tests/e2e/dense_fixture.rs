@@ -50,11 +50,12 @@ fn dense_reaches_clarabels_optimum_on_recorded_stage_qps_warm_and_fresh() {
             let fresh = Dense::default().solve(qp).unwrap();
             let reference = clarabel.solve(qp).unwrap();
             let scale = reference.objective.abs().max(1.0);
+            // Clarabel stops at 1e-12 (1e-8 where it stalls): the exact
+            // method may not be worse by more than 1e-8.
             for (what, f) in [("warm", s.objective), ("fresh", fresh.objective)] {
                 let gap = (f - reference.objective) / scale;
-                assert!(gap < 1e-6, "{name} #{i}: {what} dense gap {gap:e}");
+                assert!(gap < 1e-8, "{name} #{i}: {what} dense gap {gap:e}");
             }
-            // Clarabel stops at 1e-8: the exact method may not be worse by more.
             assert!(
                 (s.objective - fresh.objective).abs() / scale < 1e-9,
                 "{name} #{i}: warm {} fresh {}",

@@ -4,6 +4,7 @@
 //! describe that robot and nothing else.
 
 use crate::{load, qpstack, scratch_dir, spec_path};
+use qpstack_core::numeric::nan_max;
 use qpstack_core::spatial::{rotation_log, Pose};
 use qpstack_core::KinematicState;
 use qpstack_specs::registry::Registry;
@@ -64,7 +65,7 @@ fn within_ur5e_limits(out: &RunOutput) {
             qd.iter()
                 .all(|v| v.abs() <= std::f64::consts::PI * (1.0 + 1e-9)),
             "{j}: {}",
-            qd.iter().fold(0.0f64, |m, v| m.max(v.abs()))
+            qd.iter().fold(0.0f64, |m, v| nan_max(m, v.abs()))
         );
     }
 }
@@ -127,7 +128,7 @@ fn circle_error(out: &RunOutput) -> f64 {
             let target = centre + (u * theta.cos() + v * theta.sin()) * r;
             (p.translation - target).norm()
         })
-        .fold(0.0, f64::max)
+        .fold(0.0, nan_max)
 }
 
 #[test]
@@ -188,12 +189,12 @@ fn a_level_1_task_changes_the_motion_but_not_the_level_0_error() {
     }
     let error = |r: &RunOutput| r.series.column("arm/gripper/value").unwrap();
     let (a, b) = (error(&runs[0]), error(&runs[1]));
-    let worst = a.iter().chain(&b).fold(0.0f64, |m, e| m.max(*e));
+    let worst = a.iter().chain(&b).fold(0.0f64, |m, e| nan_max(m, *e));
     let apart = a
         .iter()
         .zip(&b)
         .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f64::max);
+        .fold(0.0, nan_max);
     assert!(worst < 1e-4, "the gripper tracks in both: {worst:.2e}");
     assert!(apart < 1e-5, "the same level-0 error: {apart:.2e} apart");
     // …while the elbow moves differently: the upper arm rolls towards 0.8 rad.
@@ -487,7 +488,7 @@ fn largest_command_changes(out: &RunOutput) -> Vec<f64> {
                 .collect::<Vec<_>>()
                 .windows(2)
                 .map(|w| (w[1] - w[0]).abs())
-                .fold(0.0, f64::max)
+                .fold(0.0, nan_max)
         })
         .collect()
 }
@@ -536,7 +537,7 @@ fn acceleration_limits_bound_every_command_change_and_the_position_limits_hold()
         "{changes:?} against {bound}"
     );
     let reported = out.summary.max_command_change.unwrap();
-    let largest = changes.iter().copied().fold(0.0, f64::max);
+    let largest = changes.iter().copied().fold(0.0, nan_max);
     assert!(
         (reported - largest).abs() < 1e-12,
         "{reported} vs {largest}"
@@ -583,9 +584,7 @@ fn a_joint_started_past_its_limit_is_driven_back_within_the_acceleration_limits(
 fn every_run_reports_its_largest_command_change() {
     let out = run_spec("ur5e_circle", &["scenario.duration=0.2".to_string()]);
     let reported = out.summary.max_command_change.unwrap();
-    let largest = largest_command_changes(&out)
-        .into_iter()
-        .fold(0.0, f64::max);
+    let largest = largest_command_changes(&out).into_iter().fold(0.0, nan_max);
     assert!(reported > 0.0 && (reported - largest).abs() < 1e-12);
     let json = serde_json::to_value(&out.summary).unwrap();
     assert_eq!(json["max_command_change"].as_f64(), Some(reported));

@@ -4,6 +4,7 @@
 
 use crate::{qpstack, scratch_dir, seeded};
 use nalgebra::{Matrix4, Vector3};
+use qpstack_core::numeric::nan_max;
 use rand::Rng;
 use serde_json::Value;
 
@@ -140,14 +141,23 @@ fn kinematics_agrees_with_an_independent_implementation() {
             let f = &report["frames"][frame];
             let mut worst: f64 = 0.0;
             for i in 0..3 {
-                worst = worst.max((f["position"][i].as_f64().unwrap() - t[(i, 3)]).abs());
+                worst = nan_max(
+                    worst,
+                    (f["position"][i].as_f64().unwrap() - t[(i, 3)]).abs(),
+                );
                 for k in 0..3 {
-                    worst = worst.max((f["rotation"][i][k].as_f64().unwrap() - t[(i, k)]).abs());
+                    worst = nan_max(
+                        worst,
+                        (f["rotation"][i][k].as_f64().unwrap() - t[(i, k)]).abs(),
+                    );
                 }
             }
             for (c, col) in columns.iter().enumerate() {
                 for (row, expected) in col.iter().enumerate() {
-                    worst = worst.max((f["jacobian"][row][c].as_f64().unwrap() - expected).abs());
+                    worst = nan_max(
+                        worst,
+                        (f["jacobian"][row][c].as_f64().unwrap() - expected).abs(),
+                    );
                 }
             }
             assert!(worst < 1e-9, "trial {trial} {frame}: differs by {worst:e}");

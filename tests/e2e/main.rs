@@ -124,3 +124,18 @@ pub fn failing() -> (String, Vec<String>) {
     ];
     (path, set)
 }
+
+/// Every spec in `specs/`, by name.
+pub fn shipped() -> Vec<String> {
+    let dir = spec_path("x").parent().unwrap().to_path_buf();
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| {
+            let path = e.unwrap().path();
+            (path.extension()? == "ron").then(|| path.file_stem()?.to_str().map(String::from))?
+        })
+        .collect();
+    names.sort();
+    assert!(names.len() >= 10, "{names:?}");
+    names
+}

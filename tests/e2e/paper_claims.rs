@@ -3,6 +3,8 @@
 
 use crate::{load, shared_run};
 use nalgebra::DVector;
+use qpstack_core::numeric::nan_max;
+use qpstack_core::numeric::NanAmax;
 use qpstack_core::Frame;
 use qpstack_specs::controller::Controller;
 use qpstack_specs::registry::Registry;
@@ -57,18 +59,23 @@ fn fig5_both_constraints_start_violated_then_hold_and_the_obstacle_slack_vanishe
 
 #[test]
 fn vkc_and_one_qp_master_slave_keep_the_grasp_closed_and_no_run_leaves_the_soft_limits() {
-    for name in ["pr2_vkc", "pr2_master_slave"] {
+    // REPRODUCTION.md's bounds, at every amplitude: (m, rad).
+    for (name, (metres, radians)) in [
+        ("pr2_vkc", (5e-4, 7.5e-4)),
+        ("pr2_master_slave", (1.5e-4, 4.5e-4)),
+    ] {
         for a in [1.0, 2.0, 3.0] {
             let s = &shared_run(name, Some(a)).summary;
+            let e = s.closed_loop_error.unwrap();
             assert!(
-                s.closed_loop_error.unwrap().translation_max < 5e-3,
+                e.translation_max < metres,
                 "{name} at {a} N: {} m",
-                s.closed_loop_error.unwrap().translation_max
+                e.translation_max
             );
             assert!(
-                s.closed_loop_error.unwrap().rotation_max < 5e-3,
+                e.rotation_max < radians,
                 "{name} at {a} N: {} rad",
-                s.closed_loop_error.unwrap().rotation_max
+                e.rotation_max
             );
             assert_eq!(s.failed_ticks, 0, "{name} at {a} N");
         }
@@ -80,11 +87,10 @@ fn vkc_and_one_qp_master_slave_keep_the_grasp_closed_and_no_run_leaves_the_soft_
         "pr2_naive",
     ] {
         for a in [1.0, 2.0, 3.0] {
-            assert_eq!(
-                shared_run(name, Some(a)).summary.joint_limit_violations,
-                0,
-                "{name} at {a} N"
-            );
+            let s = &shared_run(name, Some(a)).summary;
+            // A controller that fails every tick sends zero and never leaves them.
+            assert_eq!(s.failed_ticks, 0, "{name} at {a} N");
+            assert_eq!(s.joint_limit_violations, 0, "{name} at {a} N");
         }
     }
     assert_eq!(
@@ -97,27 +103,26 @@ fn vkc_and_one_qp_master_slave_keep_the_grasp_closed_and_no_run_leaves_the_soft_
 
 #[test]
 fn the_naive_base_commands_disagree_when_the_table_turns_and_vkc_has_one() {
-    for a in [2.0, 3.0] {
+    // REPRODUCTION.md's means, to 5 %: 1.7e-4 at 1 N, 4.4e-3 at 2 N, 2.1e-2 at 3 N.
+    for (a, claimed) in [(1.0, 1.7e-4), (2.0, 4.4e-3), (3.0, 2.1e-2)] {
         let naive = shared_run("pr2_naive", Some(a));
+        let mean = naive.summary.base_command_disagreement.unwrap().mean;
         assert!(
-            naive.summary.base_command_disagreement.unwrap().mean > 1e-3,
-            "at {a} N: {}",
-            naive.summary.base_command_disagreement.unwrap().mean
+            (mean / claimed - 1.0).abs() < 0.05,
+            "at {a} N: {mean:e} (claimed {claimed:e})"
         );
-        assert_eq!(
-            shared_run("pr2_vkc", Some(a))
-                .summary
-                .base_command_disagreement
-                .unwrap()
-                .max,
-            0.0
-        );
+        // VKC solves the base in one stage: there is nothing to disagree,
+        // so no measure (not a 0 written by construction).
+        let vkc = shared_run("pr2_vkc", Some(a));
+        assert!(vkc.summary.base_command_disagreement.is_none());
+        assert!(vkc.series.column("base_disagreement").is_none());
     }
 }
 
 #[test]
 fn vkc_translational_dual_arm_manipulability_varies_less_than_sequential_master_slave() {
-    for a in [2.0, 3.0] {
+    // REPRODUCTION.md: "at every amplitude".
+    for a in [1.0, 2.0, 3.0] {
         let vkc = shared_run("pr2_vkc", Some(a))
             .summary
             .dual_arm_manipulability_translational
@@ -137,24 +142,37 @@ fn vkc_translational_dual_arm_manipulability_varies_less_than_sequential_master_
 
 #[test]
 fn fig3_the_two_velocity_norms_differ_by_convention_not_by_method() {
-    // With Murray's spatial twists (rigid-body consistent) a closed grasp
-    // gives ‖J₁q̇₁‖ = ‖J₂q̇₂‖; each gripper origin's own velocity differs by ω × r.
-    let s = &shared_run("pr2_master_slave", Some(2.0)).series;
-    let mean_gap = |a: &str, b: &str| {
-        let (x, y) = (col(s, a), col(s, b));
-        x.iter().zip(&y).map(|(p, q)| (p - q).abs()).sum::<f64>() / x.len() as f64
-    };
-    let spatial = mean_gap("j1_qdot1_spatial", "j2_qdot2_spatial");
-    let origin = mean_gap("j1_qdot1_origin", "j2_qdot2_origin");
-    let scale = col(s, "j1_qdot1_spatial").iter().sum::<f64>() / s.rows.len() as f64;
-    assert!(
-        spatial < 1e-3 * scale,
-        "spatial gap {spatial} vs speed {scale}"
-    );
-    assert!(
-        origin > 10.0 * spatial && origin > 1e-2 * scale,
-        "origin gap {origin}"
-    );
+    // REPRODUCTION.md's Fig. 3 row, for every method at every amplitude of
+    // Fig. 4: with Murray's spatial twists (rigid-body consistent) a closed
+    // grasp gives ‖J₁q̇₁‖ = ‖J₂q̇₂‖ (to 4e-4 of the speed for the one-QP
+    // master-slave, 0.4 % for VKC); each gripper origin's own velocity
+    // differs by ω × r (5–10 % of the speed); the sequential master-slave
+    // and the naive method add a real gap (2–3 % at 2 N).
+    for a in [1.0, 2.0, 3.0] {
+        for name in [
+            "pr2_vkc",
+            "pr2_master_slave",
+            "pr2_master_slave_sequential",
+            "pr2_naive",
+        ] {
+            let s = &shared_run(name, Some(a)).series;
+            let mean_gap = |a: &str, b: &str| {
+                let (x, y) = (col(s, a), col(s, b));
+                x.iter().zip(&y).map(|(p, q)| (p - q).abs()).sum::<f64>() / x.len() as f64
+            };
+            let speed = col(s, "j1_qdot1_spatial").iter().sum::<f64>() / s.rows.len() as f64;
+            let spatial = mean_gap("j1_qdot1_spatial", "j2_qdot2_spatial") / speed;
+            let origin = mean_gap("j1_qdot1_origin", "j2_qdot2_origin") / speed;
+            let what = format!("{name} at {a} N: spatial gap {spatial:e}, origin gap {origin:e}");
+            assert!((0.05..=0.10).contains(&origin), "{what}");
+            match name {
+                "pr2_master_slave" => assert!(spatial < 4e-4, "{what}"),
+                "pr2_vkc" => assert!(spatial < 4e-3, "{what}"),
+                _ if a == 2.0 => assert!((0.02..=0.03).contains(&spatial), "{what}"),
+                _ => assert!(spatial.is_finite(), "{what}"),
+            }
+        }
+    }
 }
 
 #[test]
@@ -213,7 +231,7 @@ fn coordination_mismatch(extra: &[String]) -> f64 {
         assert!(tip.norm() > 1e-4 || k == 0, "the VKC moves");
         for f in &carried {
             let gripper = w.jacobian(f, g.reference).unwrap() * v;
-            worst = worst.max((gripper - tip).amax());
+            worst = nan_max(worst, (gripper - tip).nan_amax());
         }
         q += tick.joint_velocities() * dt;
     }
@@ -232,8 +250,10 @@ fn tracking_a_moving_target_lags_less_with_the_feed_forward() {
         )];
         let loaded = qpstack_specs::load::load_spec(spec.as_ref(), &set).unwrap();
         let out = run(&loaded, &Registry::new(), &RunOptions::default()).unwrap();
+        // A failed tick records NaN and sends zero: none may hide in the lag.
+        assert_eq!(out.summary.failed_ticks, 0, "feed-forward {feed_forward}");
         let errors = after(&out.series, "arm/track/value", 1.0);
-        errors.iter().copied().fold(0.0, f64::max)
+        errors.iter().copied().fold(0.0, nan_max)
     };
     let (with, without) = (lag(true), lag(false));
     // Without it the lag is v/k = 0.05 / 2 m; with it, only the integration error.

@@ -7,6 +7,7 @@
 use crate::load;
 use nalgebra::{DVector, Vector6};
 use proptest::prelude::*;
+use qpstack_core::numeric::nan_max;
 use qpstack_core::{Pose, Twist};
 use qpstack_specs::controller::Controller;
 use qpstack_specs::registry::Registry;
@@ -43,12 +44,12 @@ fn closed_loop(
         };
         for i in 0..tree.dof() {
             let l = tree.variable_joint(i).spec.limits;
-            over_v = over_v.max(command[i].abs() - l.velocity);
+            over_v = nan_max(over_v, command[i].abs() - l.velocity);
         }
         q += &command * dt;
         for i in 0..tree.dof() {
             let l = tree.variable_joint(i).spec.limits;
-            over_q = over_q.max(l.lower - q[i]).max(q[i] - l.upper);
+            over_q = nan_max(nan_max(over_q, l.lower - q[i]), q[i] - l.upper);
         }
     }
     (over_q, over_v)

@@ -56,11 +56,19 @@ fn check_frames(out: &RunOutput, data: &ReplayData) {
         assert_eq!(values.len(), frames, "{name}");
         let recorded = column(out, name);
         for (i, &k) in data.tick.iter().enumerate() {
-            if let Some(v) = values[i] {
-                assert!(
+            // An entry is left out (`null`) exactly where the recorded value
+            // is not finite: an all-`null` page fails here.
+            match values[i] {
+                Some(v) => assert!(
                     (v - recorded[k]).abs() <= 1e-3 * recorded[k].abs(),
-                    "{name} at tick {k}"
-                );
+                    "{name} at tick {k}: {v} against {}",
+                    recorded[k]
+                ),
+                None => assert!(
+                    !recorded[k].is_finite(),
+                    "{name} at tick {k}: left out, recorded {}",
+                    recorded[k]
+                ),
             }
         }
     }

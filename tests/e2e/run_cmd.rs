@@ -16,7 +16,7 @@ fn is_png(path: &std::path::Path) -> bool {
 }
 
 #[test]
-fn every_shipped_spec_runs_and_writes_its_outputs() {
+fn every_pr2_paper_spec_runs_and_writes_the_paper_s_outputs() {
     for name in SPECS {
         let dir = scratch_dir(&format!("run-{name}"));
         let spec = spec_path(name);
@@ -62,6 +62,13 @@ fn every_shipped_spec_runs_and_writes_its_outputs() {
             name == "pr2_naive",
             "{name}"
         );
+        // With one base command there is nothing to disagree: no key, not a 0.
+        let summary_text = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+        assert_eq!(
+            summary_text.contains("\"base_command_disagreement\""),
+            name == "pr2_naive",
+            "{name}"
+        );
         assert!(
             header.iter().any(|c| c.ends_with("/score"))
                 && header.iter().any(|c| c.ends_with("/solve_us"))
@@ -84,7 +91,6 @@ fn every_shipped_spec_runs_and_writes_its_outputs() {
             "manipulability",
             "closed_loop_error",
             "constraints",
-            "base_command_disagreement",
             "joint_limit_violations",
             "tick_time_us",
             "motion",

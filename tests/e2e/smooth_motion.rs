@@ -6,7 +6,8 @@
 //! `pr2_naive` reversed 15,004 times at 1,440 rad/s²; `--set
 //! stages.<stage>.damping=0` brings that back).
 
-use crate::{load, shared_run, spec_path};
+use crate::{load, shared_run, shipped};
+use qpstack_core::numeric::nan_max;
 use qpstack_solvers::Backend;
 use qpstack_specs::controller::Controller;
 use qpstack_specs::load::LoadedSpec;
@@ -17,21 +18,6 @@ use std::collections::BTreeMap;
 
 /// The largest acceleration allowed where a spec declares none (rad/s², m/s²).
 const MAX_ACCELERATION: f64 = 50.0;
-
-/// Every spec in `specs/`, by name.
-fn shipped() -> Vec<String> {
-    let dir = spec_path("x").parent().unwrap().to_path_buf();
-    let mut names: Vec<String> = std::fs::read_dir(dir)
-        .unwrap()
-        .filter_map(|e| {
-            let path = e.unwrap().path();
-            (path.extension()? == "ron").then(|| path.file_stem()?.to_str().map(String::from))?
-        })
-        .collect();
-    names.sort();
-    assert!(names.len() >= 10, "{names:?}");
-    names
-}
 
 /// The acceleration limit a spec declares for each joint that has one.
 fn declared_limits(loaded: &LoadedSpec) -> BTreeMap<String, f64> {
@@ -175,14 +161,11 @@ fn the_backends_follow_one_trajectory_along_the_20_s_pr2_vkc_run() {
             column(&other, "dual_arm_manipulability"),
         );
         assert_eq!(a.len(), 4000);
-        let worst =
-            a.iter()
-                .zip(&b)
-                .map(|(x, y)| (x - y).abs() / x.abs())
-                .fold(
-                    0.0,
-                    |m: f64, d| if d.is_nan() { f64::NAN } else { m.max(d) },
-                );
+        let worst = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| (x - y).abs() / x.abs())
+            .fold(0.0, nan_max);
         assert!(
             worst <= 1e-6,
             "{}: dual-arm manipulability {worst:e} relative",
@@ -194,10 +177,7 @@ fn the_backends_follow_one_trajectory_along_the_20_s_pr2_vkc_run() {
                 .iter()
                 .zip(&b)
                 .map(|(x, y)| (x - y).abs())
-                .fold(
-                    0.0,
-                    |m: f64, d| if d.is_nan() { f64::NAN } else { m.max(d) },
-                );
+                .fold(0.0, nan_max);
             assert!(worst <= 1e-6, "{}: {speed} {worst:e} apart", backend.name());
         }
     }

@@ -37,18 +37,8 @@ fn located(err: &str, path_end: &str) -> (usize, usize) {
 
 #[test]
 fn every_shipped_spec_checks() {
-    for spec in [
-        "pr2_vkc.ron",
-        "pr2_master_slave.ron",
-        "pr2_master_slave_sequential.ron",
-        "pr2_naive.ron",
-        "pr2_constraints.ron",
-        "pr2_arm_priorities.ron",
-        "ur5e_waypoints.ron",
-        "ur5e_circle.ron",
-        "ur5e_box.ron",
-        "pr2_arms_squeeze.ron",
-    ] {
+    for name in crate::shipped() {
+        let spec = format!("{name}.ron");
         let path = format!("{}/../specs/{spec}", env!("CARGO_MANIFEST_DIR"));
         let out = qpstack(&["check", &path]);
         assert!(

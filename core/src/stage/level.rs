@@ -634,6 +634,7 @@ mod tests {
 
     use super::*;
     use crate::constraint::Relation;
+    use crate::numeric::NanAmax;
 
     /// A linearised constraint `lower ≤ G x ≤ upper` at `level`.
     fn row(
@@ -721,8 +722,8 @@ mod tests {
         // N spans {x : x₀ + x₁ = 0}: two orthonormal columns with G N = 0.
         assert_eq!(n.shape(), (3, 2));
         let g = DMatrix::from_row_slice(1, 3, &[1.0, 1.0, 0.0]);
-        assert!((&g * n).amax() < 1e-12);
-        assert!((n.transpose() * n - DMatrix::identity(2, 2)).amax() < 1e-12);
+        assert!((&g * n).nan_amax() < 1e-12);
+        assert!((n.transpose() * n - DMatrix::identity(2, 2)).nan_amax() < 1e-12);
         assert_eq!(level.offset, x_star);
         // Variables [z; ν]: two of z, one slack for the soft inequality.
         assert_eq!(qp.n(), 3);
@@ -730,9 +731,9 @@ mod tests {
         // Objectives in reduced form: Nᵀ H N and Nᵀ (H x* + g).
         let h = &s.hessian;
         let expected_p = n.transpose() * h * n;
-        assert!((qp.p().view((0, 0), (2, 2)) - &expected_p).amax() < 1e-12);
+        assert!((qp.p().view((0, 0), (2, 2)) - &expected_p).nan_amax() < 1e-12);
         let expected_q = n.transpose() * (h * &x_star + &s.linear);
-        assert!((qp.q().rows(0, 2) - &expected_q).amax() < 1e-12);
+        assert!((qp.q().rows(0, 2) - &expected_q).nan_amax() < 1e-12);
         // Rows: bounds shifted by x* and widened by the accuracy rule 1e-7 (1 + |b|).
         let band = |b: f64| 1e-7 * (1.0 + b.abs());
         assert!((qp.u()[0] - (1.0 - 0.6 + band(0.4))).abs() < 1e-15);
@@ -760,7 +761,7 @@ mod tests {
             exact.qp(0, &Held::none(3), &DVector::zeros(3)).unwrap(),
         );
         let added = damped.problem.p() - plain.problem.p();
-        assert!((added - DMatrix::identity(3, 3) * 0.04).amax() < 1e-15);
+        assert!((added - DMatrix::identity(3, 3) * 0.04).nan_amax() < 1e-15);
         assert_eq!(
             damped.problem.q(),
             plain.problem.q(),
@@ -778,7 +779,7 @@ mod tests {
         let mut expected = DMatrix::zeros(3, 3);
         expected[(0, 0)] = 0.06;
         expected[(1, 1)] = 0.06;
-        assert!((added - expected).amax() < 1e-15);
+        assert!((added - expected).nan_amax() < 1e-15);
         // A level without soft tasks of its own is damped with weight 1.
         let mut only_objectives = s.clone();
         only_objectives.constraints[1].level = 0;
@@ -792,7 +793,7 @@ mod tests {
             .p()
             .clone()
             - plain.qp(1, &held, &x_star).unwrap().problem.p();
-        assert!((added - DMatrix::identity(2, 2) * 0.02).amax() < 1e-15);
+        assert!((added - DMatrix::identity(2, 2) * 0.02).nan_amax() < 1e-15);
     }
 
     #[test]
