@@ -66,11 +66,19 @@ fn a_degenerate_shape_or_a_link_the_tree_lacks_is_an_error_naming_the_link() {
 
 #[test]
 fn the_reference_pr2_urdf_s_primitives_load_where_it_is_installed() {
-    let path =
-        std::path::Path::new("/work/shared/robots/reference-urdf/pr2_description_1.13.1.urdf");
+    // The full PR2 description lives outside the repository, in `shared/`
+    // beside the checkout (as in robots.rs).
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/robots/reference-urdf/pr2_description_1.13.1.urdf");
     if !path.exists() {
-        return; // not part of the project: checked where the machine has it
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must have shared/robots/reference-urdf beside the checkout"
+        );
+        eprintln!("skipped: no shared/robots/reference-urdf beside the checkout");
+        return;
     }
+    let path = path.as_path();
     let tree = qpstack_robots::load_urdf(path, &UrdfOptions::default()).unwrap();
     let c = qpstack_robots::load_urdf_collision(path, &tree).unwrap();
     // Links' <collision> elements (Gazebo's own are not links'): each a

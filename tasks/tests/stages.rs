@@ -503,3 +503,51 @@ fn a_second_task_of_the_same_name_is_refused() {
         Err(StageError::NoTask { .. })
     ));
 }
+
+/// A backend that solves exactly but says it only almost did.
+struct AlmostSolving(Box<dyn qpstack_core::QpSolver>);
+
+impl qpstack_core::QpSolver for AlmostSolving {
+    fn name(&self) -> &'static str {
+        "almost"
+    }
+
+    fn solve(
+        &mut self,
+        qp: &qpstack_core::QpProblem,
+    ) -> Result<qpstack_core::QpSolution, qpstack_core::SolveError> {
+        let mut s = self.0.solve(qp)?;
+        s.status = qpstack_core::QpStatus::AlmostSolved;
+        Ok(s)
+    }
+}
+
+#[test]
+fn a_level_a_backend_only_almost_solved_is_reported_as_degraded() {
+    let w = common::pr2_world(2);
+    let left = group(&w, "left", 3..10);
+    let cols = left.variables().to_vec();
+    let mut stage = Stage::new("s", &w, &[Variables::Joints(left)]).unwrap();
+    stage
+        .add_constraint(Constraint::new(
+            "reach",
+            Box::new(reach(&w)),
+            rule(Relation::Equal, 2.0, Some(1.0)),
+        ))
+        .unwrap();
+    stage.add_objective(Box::new(Regularisation::new("reg", cols, 1.0).unwrap()));
+    let inputs = Inputs::at(0.0);
+    let ctx = Context {
+        world: &w,
+        inputs: &inputs,
+    };
+    let known = DVector::zeros(w.width());
+    let exact = stage.solve(&ctx, &known, clarabel().as_mut()).unwrap();
+    assert!(exact.degraded.is_none(), "{:?}", exact.degraded);
+    let mut almost = AlmostSolving(clarabel());
+    let r = stage.solve(&ctx, &known, &mut almost).unwrap();
+    let why = r.degraded.expect("an almost-solved level is degraded");
+    assert!(why.contains("level 0") && why.contains("almost"), "{why}");
+    // The answer is still sent: the same as the exact one.
+    assert!((&r.velocities - &exact.velocities).nan_amax() < 1e-12);
+}

@@ -1,7 +1,8 @@
 //! Every built backend reaches the same optimum on the stages of the five
 //! PR2 paper specs at 3 N (objective within 1e-6 · max(|f*|, 1) of the
-//! best, constraints to 1e-7), through the library and through `qpstack solve-qp`. (Every shipped
-//! spec's whole run on every backend: `smooth_motion.rs`.)
+//! best, constraints to 1e-7), through the library and through `qpstack
+//! solve-qp`. (Every shipped spec's whole run on every backend:
+//! `smooth_motion.rs`.)
 
 use crate::{load, qpstack, scratch_dir};
 use qpstack_core::QpProblem;

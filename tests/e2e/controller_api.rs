@@ -108,7 +108,14 @@ fn a_failing_solver_stops_the_robot_and_the_run_says_so() {
     // The robot did not move, and the failing QP was dumped for solve-qp.
     let margin = out.series.column("joint_limit_margin").unwrap();
     assert!(margin.iter().all(|m| *m == margin[0]));
-    assert!(dir.join("failures/tick_0.json").exists());
+    // Fed back to solve-qp, the dump is the same infeasible problem.
+    let dump = dir.join("failures/tick_0.json");
+    let replayed = crate::qpstack(&["solve-qp", dump.to_str().unwrap()]);
+    let said = String::from_utf8_lossy(&replayed.stderr);
+    assert!(
+        !replayed.success && said.contains("(status infeasible)"),
+        "{said}"
+    );
     assert!(dir.join("summary.json").exists());
 }
 

@@ -55,20 +55,32 @@ fn closed_loop(
     (over_q, over_v)
 }
 
+/// Cases per property: 64, or `QPSTACK_PROPERTY_CASES` (a seeded long run
+/// locally: `QPSTACK_PROPERTY_CASES=5000 cargo test -p qpstack-e2e properties`).
+fn cases() -> u32 {
+    std::env::var("QPSTACK_PROPERTY_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(64)
+}
+
 proptest! {
     // Seeded: the same cases on every machine, every run.
     #![proptest_config(ProptestConfig {
-        cases: 12,
+        cases: cases(),
         rng_seed: proptest::test_runner::RngSeed::Fixed(20261216),
         failure_persistence: None,
         ..ProptestConfig::default()
     })]
 
-    /// The UR5e chasing random targets from random starts, NaN bursts in
-    /// its measurements: never past ±2π or π rad/s.
+    /// The UR5e chasing random targets from random starts anywhere within
+    /// its ±2π limits (0.8 s at up to π rad/s reaches them from the outer
+    /// 2.5 rad), NaN bursts in its measurements: never past ±2π or π rad/s.
+    /// It can fail: with `JointLimits::value`'s upper row shifted by 0.5 rad
+    /// (tasks/src/limits.rs) it fails in its first cases.
     #[test]
     fn the_ur5e_stays_within_its_hard_limits_and_recovers_from_nan(
-        start in proptest::collection::vec(-1.5f64..1.5, 6),
+        start in proptest::collection::vec(-6.2f64..6.2, 6),
         target in proptest::collection::vec(-0.6f64..0.6, 3),
         speed in proptest::collection::vec(-0.5f64..0.5, 3),
         nan_ticks in proptest::collection::vec(0usize..400, 0..8),

@@ -102,6 +102,25 @@ fn every_shipped_spec_commands_smooth_motion_on_every_built_backend() {
                 unsmooth(&format!("{name} (dense)"), &loaded, &out)
             } else {
                 let out = run_with(&loaded, backend);
+                // README: OSQP degrades no tick of pr2_vkc, pr2_constraints
+                // and pr2_master_slave, at most 2 % of the sequential
+                // master-slave's, the naive method's and pr2_arms_squeeze's
+                // (74 and 118 of 4000, 3 of 1600 measured); Clarabel none.
+                let s = &out.summary;
+                let allowed = match (backend, name.as_str()) {
+                    (
+                        Backend::Osqp,
+                        "pr2_master_slave_sequential" | "pr2_naive" | "pr2_arms_squeeze",
+                    ) => s.ticks / 50,
+                    _ => 0,
+                };
+                if s.degraded_ticks > allowed {
+                    failures.push(format!(
+                        "{name} ({}): {} degraded ticks",
+                        backend.name(),
+                        s.degraded_ticks
+                    ));
+                }
                 unsmooth(&format!("{name} ({})", backend.name()), &loaded, &out)
             };
             failures.extend(out);
