@@ -41,8 +41,10 @@ pub fn close(a: &[f64], b: &[f64], tol: f64) -> Result<(), String> {
     }
     for (i, (x, y)) in a.iter().zip(b).enumerate() {
         let d = (x - y).abs();
-        // `!(d <= tol)`: NaN fails, and so does ∞ − ∞.
-        if d.partial_cmp(&tol).is_none_or(|o| o.is_gt()) || !x.is_finite() || !y.is_finite() {
+        // Close only where `d ≤ tol` holds: a NaN difference (∞ − ∞
+        // included) compares as `None` and fails.
+        let within = matches!(d.partial_cmp(&tol), Some(o) if o.is_le());
+        if !within || !x.is_finite() || !y.is_finite() {
             return Err(format!(
                 "entry {i}: {x:e} and {y:e} differ by {d:e} (tolerance {tol:e})"
             ));
