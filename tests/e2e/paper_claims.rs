@@ -102,6 +102,25 @@ fn vkc_and_one_qp_master_slave_keep_the_grasp_closed_and_no_run_leaves_the_soft_
 }
 
 #[test]
+fn the_slave_arm_cannot_always_follow_so_the_loop_opens() {
+    // REPRODUCTION.md: the sequential master-slave and the naive method let
+    // the master pull the table where the slave arm reaches a joint-limit
+    // damper; their closed loop opens by 2.5 cm at 2 N and 11 cm at 3 N
+    // (to 20 %), while VKC's and the one-QP master-slave's stay below 1 mm
+    // (the grasp test).
+    for name in ["pr2_master_slave_sequential", "pr2_naive"] {
+        for (a, claimed) in [(2.0, 0.025), (3.0, 0.11)] {
+            let e = shared_run(name, Some(a)).summary.closed_loop_error.unwrap();
+            assert!(
+                (e.translation_max / claimed - 1.0).abs() < 0.2,
+                "{name} at {a} N: the loop opens by {} m",
+                e.translation_max
+            );
+        }
+    }
+}
+
+#[test]
 fn the_naive_base_commands_disagree_when_the_table_turns_and_vkc_has_one() {
     // REPRODUCTION.md's means, to 5 %: 1.7e-4 at 1 N, 4.4e-3 at 2 N, 2.1e-2 at 3 N.
     for (a, claimed) in [(1.0, 1.7e-4), (2.0, 4.4e-3), (3.0, 2.1e-2)] {
@@ -262,4 +281,68 @@ fn tracking_a_moving_target_lags_less_with_the_feed_forward() {
         with < 0.1 * without,
         "with feed-forward {with} vs without {without}"
     );
+}
+
+/// `printed` (as REPRODUCTION.md's tables print it: `4.9627e-3`, `0.0329`)
+/// matches `value` to one unit of its last printed digit.
+fn matches_printed(printed: &str, value: f64) -> bool {
+    let (mantissa, exponent) = printed.split_once('e').unwrap_or((printed, "0"));
+    let decimals = mantissa.split_once('.').map_or(0, |(_, d)| d.len());
+    let unit = 10f64.powi(exponent.parse::<i32>().unwrap() - decimals as i32);
+    let p: f64 = printed.parse().unwrap();
+    (p - value).abs() <= unit * (1.0 + 1e-9)
+}
+
+#[test]
+fn reproduction_md_s_tables_are_the_runs_numbers() {
+    // Every number of REPRODUCTION.md's first table at each amplitude (but
+    // the tick time) against the same run's summary: the table is what
+    // `scripts/reproduce` printed, and a change that moves a number must
+    // regenerate it.
+    let text = std::fs::read_to_string(format!(
+        "{}/../specs/REPRODUCTION.md",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap();
+    let mut checked = 0;
+    for (a, section) in [(1.0, "#### 1 N"), (2.0, "#### 2 N"), (3.0, "#### 3 N")] {
+        let start = text.find(section).unwrap();
+        for line in text[start..].lines().skip(4).take(4) {
+            let cells: Vec<&str> = line.trim_matches('|').split('|').map(str::trim).collect();
+            let s = &shared_run(cells[0], Some(a)).summary;
+            let what = format!("{} at {a} N", cells[0]);
+            let (d6, d3) = (
+                s.dual_arm_manipulability.unwrap(),
+                s.dual_arm_manipulability_translational.unwrap(),
+            );
+            let arms = s.manipulability.as_ref().unwrap();
+            let closed = s.closed_loop_error.unwrap();
+            let motion = s.motion.as_ref().unwrap();
+            let (m, rad) = cells[7].split_once(", ").unwrap();
+            for (cell, value) in [
+                (cells[1], d6.mean),
+                (cells[2], d6.std),
+                (cells[3], d3.mean),
+                (cells[4], d3.std),
+                (cells[5], arms.left.mean),
+                (cells[6], arms.right.mean),
+                (m, closed.translation_max),
+                (rad, closed.rotation_max),
+            ] {
+                assert!(matches_printed(cell, value), "{what}: {cell} printed, {value:e} run");
+            }
+            match s.base_command_disagreement {
+                Some(d) => assert!(matches_printed(cells[8], d.mean), "{what}: {}", cells[8]),
+                None => assert_eq!(cells[8], "—", "{what}"),
+            }
+            let (accel, joint) = cells[9].split_once(" (").unwrap();
+            assert!(matches_printed(accel, motion.max_acceleration), "{what}: {accel}");
+            assert_eq!(joint.trim_end_matches(')'), motion.max_acceleration_joint, "{what}");
+            assert_eq!(cells[10], motion.reversals.to_string(), "{what}");
+            assert_eq!(cells[12], s.joint_limit_violations.to_string(), "{what}");
+            assert_eq!(cells[13], s.failed_ticks.to_string(), "{what}");
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 12);
 }

@@ -1,5 +1,6 @@
-//! Properties over randomised closed loops: whatever the start (within the
-//! limits), the targets, the wrenches and NaN bursts in the measurements,
+//! Properties over randomised closed loops: whatever the UR5e's start
+//! (anywhere within its limits; the PR2 starts from its grasp pose), the
+//! targets, the wrenches and NaN bursts in the measurements,
 //! the integrated motion never leaves the hard joint-position and velocity
 //! limits, a NaN input gives an error whose answer is the stop command, the
 //! controller recovers on the next good input, and nothing panics.
