@@ -329,15 +329,25 @@ fn reproduction_md_s_tables_are_the_runs_numbers() {
                 (m, closed.translation_max),
                 (rad, closed.rotation_max),
             ] {
-                assert!(matches_printed(cell, value), "{what}: {cell} printed, {value:e} run");
+                assert!(
+                    matches_printed(cell, value),
+                    "{what}: {cell} printed, {value:e} run"
+                );
             }
             match s.base_command_disagreement {
                 Some(d) => assert!(matches_printed(cells[8], d.mean), "{what}: {}", cells[8]),
                 None => assert_eq!(cells[8], "—", "{what}"),
             }
             let (accel, joint) = cells[9].split_once(" (").unwrap();
-            assert!(matches_printed(accel, motion.max_acceleration), "{what}: {accel}");
-            assert_eq!(joint.trim_end_matches(')'), motion.max_acceleration_joint, "{what}");
+            assert!(
+                matches_printed(accel, motion.max_acceleration),
+                "{what}: {accel}"
+            );
+            assert_eq!(
+                joint.trim_end_matches(')'),
+                motion.max_acceleration_joint,
+                "{what}"
+            );
             assert_eq!(cells[10], motion.reversals.to_string(), "{what}");
             assert_eq!(cells[12], s.joint_limit_violations.to_string(), "{what}");
             assert_eq!(cells[13], s.failed_ticks.to_string(), "{what}");
