@@ -47,6 +47,14 @@ fn bench_reports_every_backend_in_the_contract_format() {
         let command = b["max_abs_command_diff"].as_f64().unwrap();
         assert!(command < 1e-11, "{name}: command {command:e} from dense's");
     }
+    // BENCHMARKS' target: the dense backend's largest iteration count at
+    // most 4× its median (8 against 6 measured over 3000 ticks).
+    let it = &report["backends"]["dense"]["iterations"];
+    let (p50, max) = (it["p50"].as_f64().unwrap(), it["max"].as_f64().unwrap());
+    assert!(
+        p50 >= 1.0 && max <= 4.0 * p50,
+        "iterations p50 {p50}, max {max}"
+    );
     assert_eq!(report["backends"]["dense"]["max_abs_dq"], 0.0);
     assert_eq!(report["backends"]["dense"]["max_abs_command_diff"], 0.0);
 }
