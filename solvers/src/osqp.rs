@@ -106,14 +106,16 @@ impl QpSolver for Osqp {
             let problem = self.set_up(qp, p.clone(), &q, a.clone(), &l, &u, first)?;
             self.workspace = Some((problem, n, m));
         }
-        let mut outcome = self.iterate(qp, start);
+        // Every attempt's iterations count.
+        let mut iterations = 0;
+        let mut outcome = self.iterate(qp, start, &mut iterations);
         if matches!(outcome, Err(SolveError::Failed { .. })) {
             // Once more from a fresh workspace (no warm start) with the
             // other adaptation interval.
             self.workspace = Some((self.set_up(qp, p, &q, a, &l, &u, second)?, n, m));
-            outcome = self.iterate(qp, start);
+            outcome = self.iterate(qp, start, &mut iterations);
         }
-        let (x, status, iterations) = match outcome {
+        let (x, status) = match outcome {
             Ok(v) => v,
             Err(e) => {
                 // A failed solve leaves no good warm start.
@@ -164,13 +166,14 @@ impl Osqp {
         })
     }
 
-    /// Runs the workspace's ADMM iterations on `qp` (already loaded):
-    /// `x`, its status and the iterations, or why there is none.
+    /// Runs the workspace's ADMM iterations on `qp` (already loaded),
+    /// adding them to `iterations`: `x` and its status, or why there is none.
     fn iterate(
         &mut self,
         qp: &QpProblem,
         start: Instant,
-    ) -> Result<(Vec<f64>, QpStatus, u32), SolveError> {
+        iterations: &mut u32,
+    ) -> Result<(Vec<f64>, QpStatus), SolveError> {
         let failed = |reason: String| SolveError::Failed {
             backend: "osqp",
             reason,
@@ -184,7 +187,6 @@ impl Osqp {
         // looser tolerances, down to 1e-6, and report `AlmostSolved`.
         let tight = self.settings.eps;
         let mut eps = tight;
-        let mut iterations = 0;
         let limit = self.settings.time_limit;
         let time_limit = || SolveError::TimeLimit {
             backend: "osqp",
@@ -201,7 +203,7 @@ impl Osqp {
                 }
             }
             let status = problem.solve();
-            iterations += status.iter();
+            *iterations += status.iter();
             match status {
                 Status::Solved(s) if eps == tight => break Ok((s.x().to_vec(), QpStatus::Solved)),
                 Status::Solved(s) | Status::SolvedInaccurate(s) => {
@@ -238,6 +240,6 @@ impl Osqp {
             problem.update_eps_abs(tight);
             problem.update_eps_rel(tight);
         }
-        outcome.map(|(x, status)| (x, status, iterations))
+        outcome
     }
 }

@@ -13,6 +13,7 @@
 //! velocity bound when `|q̇_i| ≥ (1 − 10⁻³) · v_max,i` ([`AT_BOUND`]), a
 //! joint without a finite bound never. Tick `k` is at time `k Δt`.
 
+use qpstack_core::numeric::nan_max;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -173,6 +174,9 @@ pub struct MotionMeter {
     any_at_bound: usize,
     /// The largest acceleration of any joint: its value, joint and time.
     overall: Option<(f64, usize, f64)>,
+    /// The largest `|q̇_i(k) − q̇_i(k−1)|` of any joint and tick, the first
+    /// from rest included (NaN once a jump is NaN).
+    largest_change: Option<f64>,
     ticks: usize,
 }
 
@@ -189,6 +193,7 @@ impl MotionMeter {
             at_bound: vec![0; n],
             any_at_bound: 0,
             overall: None,
+            largest_change: None,
             ticks: 0,
         }
     }
@@ -209,6 +214,7 @@ impl MotionMeter {
         for (i, (&now, joint)) in command.iter().zip(&self.joints).enumerate() {
             let before = self.previous[i];
             let jump = (now - before).abs();
+            self.largest_change = Some(nan_max(self.largest_change.unwrap_or(0.0), jump));
             let a = jump / dt;
             if self.ticks == 0 {
                 if a.is_finite() && !matches!(self.start, Some((m, _)) if m >= a) {
@@ -238,9 +244,11 @@ impl MotionMeter {
         Ok(())
     }
 
-    /// Ticks taken in.
-    pub fn ticks(&self) -> usize {
-        self.ticks
+    /// The largest change of one joint's command from one tick to the next,
+    /// the first from rest included (`summary.json`'s
+    /// `max_command_change`); `None` before the first tick.
+    pub fn largest_change(&self) -> Option<f64> {
+        self.largest_change
     }
 
     /// The measures so far; `None` before two ticks with finite commands.
@@ -400,7 +408,19 @@ mod tests {
                 got: 2
             })
         );
-        assert_eq!(m.ticks(), 0);
+        // The refused command was not taken in.
+        assert_eq!(m.largest_change(), None);
+    }
+
+    #[test]
+    fn the_largest_change_counts_the_start_from_rest() {
+        let mut m = MotionMeter::new(vec![joint("a", 1.0), joint("b", 1.0)]);
+        m.push(&[0.3, -0.5], 0.01).unwrap();
+        assert_eq!(m.largest_change(), Some(0.5));
+        m.push(&[0.2, 0.1], 0.01).unwrap();
+        assert_eq!(m.largest_change(), Some(0.6));
+        m.push(&[0.2, f64::NAN], 0.01).unwrap();
+        assert!(m.largest_change().unwrap().is_nan(), "NaN is never skipped");
     }
 
     #[test]

@@ -173,10 +173,6 @@ pub fn run(
     let mut last_reports: Vec<Option<(f64, Option<f64>, f64)>> = vec![None; tasks.len()];
     let mut max_residual = vec![0.0f64; tasks.len()];
     let mut positions = DVector::zeros(controller.world().width());
-    // The joint command sent last tick (the robot starts at rest) and the
-    // largest change between two ticks' commands.
-    let mut sent: DVector<f64> = DVector::zeros(robot.len());
-    let mut max_change: Option<f64> = None;
     let mut motion = MotionMeter::new(metered_joints(&controller));
     for k in 0..ticks {
         if options.stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
@@ -247,12 +243,7 @@ pub fn run(
             }
         }
         let command = v.rows(robot.start, robot.len());
-        let change = (0..robot.len())
-            .map(|i| (command[i] - sent[i]).abs())
-            .fold(0.0, nan_max);
-        max_change = Some(max_change.map_or(change, |m| m.max(change)));
         motion.push(&v.as_slice()[robot.clone()], dt)?;
-        sent.copy_from(&command);
         // Integrate the command (the robot's joints; the controller keeps χ).
         q += command * dt;
         run_ticks += 1;
@@ -332,7 +323,7 @@ pub fn run(
         } else {
             None
         },
-        max_command_change: max_change,
+        max_command_change: motion.largest_change(),
         motion: motion.finish(),
         joint_limit_violations: violations,
         failed_ticks: failed,

@@ -77,22 +77,29 @@ fn solve_stage(stage: &mut Stage, w: &World) -> qpstack_core::StageResult {
         .unwrap()
 }
 
-#[test]
-fn a_hard_equality_with_regularisation_gives_the_minimum_norm_solution() {
-    let w = common::pr2_world(2);
-    let left = group(&w, "left", 3..10);
+/// A stage of the left arm: `reach` (an equality at gain 2, hard or of
+/// `weight`) and a regularisation of weight 1; and the arm's columns.
+fn left_reach_stage(w: &World, weight: Option<f64>) -> (Stage, Vec<usize>) {
+    let left = group(w, "left", 3..10);
     let cols = left.variables().to_vec();
-    let mut stage = Stage::new("s", &w, &[Variables::Joints(left)]).unwrap();
+    let mut stage = Stage::new("s", w, &[Variables::Joints(left)]).unwrap();
     stage
         .add_constraint(Constraint::new(
             "reach",
-            Box::new(reach(&w)),
-            rule(Relation::Equal, 2.0, None),
+            Box::new(reach(w)),
+            rule(Relation::Equal, 2.0, weight),
         ))
         .unwrap();
     stage.add_objective(Box::new(
         Regularisation::new("reg", cols.clone(), 1.0).unwrap(),
     ));
+    (stage, cols)
+}
+
+#[test]
+fn a_hard_equality_with_regularisation_gives_the_minimum_norm_solution() {
+    let w = common::pr2_world(2);
+    let (mut stage, cols) = left_reach_stage(&w, None);
     let r = solve_stage(&mut stage, &w);
     let (g, b) = rows(&mut reach(&w), &w, &cols, 2.0);
     let expected = g.transpose() * (&g * g.transpose()).try_inverse().unwrap() * b;
@@ -525,17 +532,7 @@ impl qpstack_core::QpSolver for AlmostSolving {
 #[test]
 fn a_level_a_backend_only_almost_solved_is_reported_as_degraded() {
     let w = common::pr2_world(2);
-    let left = group(&w, "left", 3..10);
-    let cols = left.variables().to_vec();
-    let mut stage = Stage::new("s", &w, &[Variables::Joints(left)]).unwrap();
-    stage
-        .add_constraint(Constraint::new(
-            "reach",
-            Box::new(reach(&w)),
-            rule(Relation::Equal, 2.0, Some(1.0)),
-        ))
-        .unwrap();
-    stage.add_objective(Box::new(Regularisation::new("reg", cols, 1.0).unwrap()));
+    let (mut stage, _) = left_reach_stage(&w, Some(1.0));
     let inputs = Inputs::at(0.0);
     let ctx = Context {
         world: &w,

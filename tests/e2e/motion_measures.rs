@@ -4,6 +4,27 @@
 use crate::{qpstack, scratch_dir, spec_path};
 use std::collections::BTreeMap;
 
+/// `ur5e_circle` run for `duration` s with the arm's velocity bounds at
+/// `velocity_limits` (a fraction, or `None`) into a scratch folder `tag`:
+/// the folder and what the run printed.
+fn run_ur5e(tag: &str, duration: f64, velocity_limits: &str) -> (std::path::PathBuf, String) {
+    let dir = scratch_dir(tag);
+    let spec = spec_path("ur5e_circle");
+    let out = qpstack(&[
+        "run",
+        spec.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--no-replay",
+        "--set",
+        &format!("scenario.duration={duration}"),
+        "--set",
+        &format!("stages.arm.velocity_limits={velocity_limits}"),
+    ]);
+    assert!(out.success, "{}", String::from_utf8_lossy(&out.stderr));
+    (dir, String::from_utf8(out.stdout).unwrap())
+}
+
 /// One joint's measures, recomputed.
 #[derive(Debug, Default)]
 struct Measured {
@@ -15,23 +36,9 @@ struct Measured {
 
 #[test]
 fn the_motion_measures_are_those_of_the_command_in_the_time_series() {
-    let dir = scratch_dir("motion-ur5e");
-    let spec = spec_path("ur5e_circle");
     // Velocity bounds at 5 % of the URDF's: some joints at them, some not.
     let fraction = 0.05;
-    let out = qpstack(&[
-        "run",
-        spec.to_str().unwrap(),
-        "--out",
-        dir.to_str().unwrap(),
-        "--no-replay",
-        "--set",
-        "scenario.duration=1",
-        "--set",
-        &format!("stages.arm.velocity_limits={fraction}"),
-    ]);
-    assert!(out.success, "{}", String::from_utf8_lossy(&out.stderr));
-    let printed = String::from_utf8(out.stdout).unwrap();
+    let (dir, printed) = run_ur5e("motion-ur5e", 1.0, &fraction.to_string());
     assert!(
         printed.contains("  motion: largest acceleration ")
             && printed.contains("% of ticks at a velocity bound"),
@@ -140,21 +147,7 @@ fn the_motion_measures_are_those_of_the_command_in_the_time_series() {
 
 #[test]
 fn a_run_without_velocity_bounds_leaves_the_fraction_out() {
-    let dir = scratch_dir("motion-unbounded");
-    let spec = spec_path("ur5e_circle");
-    let out = qpstack(&[
-        "run",
-        spec.to_str().unwrap(),
-        "--out",
-        dir.to_str().unwrap(),
-        "--no-replay",
-        "--set",
-        "scenario.duration=0.1",
-        "--set",
-        "stages.arm.velocity_limits=None",
-    ]);
-    assert!(out.success, "{}", String::from_utf8_lossy(&out.stderr));
-    let printed = String::from_utf8(out.stdout).unwrap();
+    let (dir, printed) = run_ur5e("motion-unbounded", 0.1, "None");
     assert!(
         printed.contains("reversals, no velocity bound"),
         "{printed}"
