@@ -76,6 +76,13 @@ macro_rules! assert_close {
     };
 }
 
+/// How far objective `f` is from a `reference` one: `|f − reference|`
+/// relative to `|reference|` where that exceeds 1, absolute below it (an
+/// optimum near 0 has no meaningful relative gap). NaN if either is.
+pub fn objective_gap(f: f64, reference: f64) -> f64 {
+    (f - reference).abs() / reference.abs().max(1.0)
+}
+
 /// nalgebra's `amax` (the largest absolute entry) that NaN cannot pass.
 pub trait NanAmax {
     /// The largest absolute entry, 0 when empty, NaN if any entry is NaN.
@@ -112,6 +119,14 @@ mod tests {
         assert_eq!(worst([]), 0.0);
         assert_eq!(worst([1.0, f64::INFINITY]), f64::INFINITY);
         assert_eq!(DVector::from_row_slice(&[-4.0, 2.0]).nan_amax(), 4.0);
+    }
+
+    #[test]
+    fn objective_gap_is_relative_above_one_and_absolute_below() {
+        assert_eq!(objective_gap(201.0, 200.0), 1.0 / 200.0);
+        assert_eq!(objective_gap(-199.0, -200.0), 1.0 / 200.0);
+        assert_eq!(objective_gap(0.25, 0.5), 0.25);
+        assert!(objective_gap(f64::NAN, 1.0).is_nan() && objective_gap(1.0, f64::NAN).is_nan());
     }
 
     #[test]

@@ -4,8 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail by panicking
 
 use nalgebra::{DMatrix, DVector};
-use qpstack_core::numeric::nan_max;
-use qpstack_core::numeric::NanAmax;
+use qpstack_core::numeric::{nan_max, objective_gap, NanAmax};
 use qpstack_core::{QpProblem, QpSolver, SolveError};
 use qpstack_solvers::Backend;
 use rand::{Rng, SeedableRng};
@@ -71,7 +70,7 @@ fn every_backend_finds_the_known_optimum() {
                 .solve(&qp)
                 .unwrap_or_else(|e| panic!("{name} seed {seed}: {e}"));
             let f_star = qp.objective(&x_star);
-            let gap = (s.objective - f_star).abs() / f_star.abs().max(1.0);
+            let gap = objective_gap(s.objective, f_star);
             assert!(gap < 1e-6, "{name} seed {seed}: objective gap {gap:e}");
             assert!(
                 qp.violation(&s.x) < 1e-7,
@@ -160,7 +159,7 @@ fn a_backend_reused_across_ticks_of_one_size_answers_like_a_fresh_one() {
             let dx = (&s.x - &x_star).nan_amax();
             assert!(dx < 1e-4, "{name} tick {tick}: |x − x*| = {dx:e}");
             let fresh = backend.solver().unwrap().solve(&qp).unwrap();
-            let gap = (s.objective - fresh.objective).abs() / fresh.objective.abs().max(1.0);
+            let gap = objective_gap(s.objective, fresh.objective);
             assert!(
                 gap < 1e-6,
                 "{name} tick {tick}: warm and fresh differ by {gap:e}"

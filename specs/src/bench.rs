@@ -7,8 +7,7 @@ use crate::load::LoadedSpec;
 use crate::registry::Registry;
 use crate::runner::percentiles;
 use crate::scenario::Scenario;
-use qpstack_core::numeric::nan_max;
-use qpstack_core::numeric::NanAmax;
+use qpstack_core::numeric::{nan_max, objective_gap, NanAmax};
 use qpstack_solvers::Backend;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -62,7 +61,8 @@ pub struct BackendBench {
     /// priority level), against a dense controller fed the same measured
     /// states.
     pub max_abs_command_diff: f64,
-    /// Largest relative objective gap to the dense backend.
+    /// Largest objective gap to the dense backend (relative where the
+    /// objective exceeds 1 in magnitude, absolute below).
     pub max_objective_gap: f64,
     /// Largest constraint violation of this backend's answers.
     pub max_violation: f64,
@@ -173,8 +173,7 @@ pub fn bench(
                     continue;
                 };
                 max_dq = nan_max(max_dq, (&mine.x - &exact.x).nan_amax());
-                max_gap = max_gap
-                    .max((mine.objective - exact.objective).abs() / exact.objective.abs().max(1.0));
+                max_gap = nan_max(max_gap, objective_gap(mine.objective, exact.objective));
                 max_violation = nan_max(max_violation, qp.violation(&mine.x));
             }
             q += tick.joint_velocities() * dt;

@@ -5,6 +5,7 @@
 //! `smooth_motion.rs`.)
 
 use crate::{load, qpstack, scratch_dir};
+use qpstack_core::numeric::objective_gap;
 use qpstack_core::QpProblem;
 use qpstack_solvers::Backend;
 use qpstack_specs::controller::Controller;
@@ -63,7 +64,7 @@ fn every_backend_finds_the_same_optimum_on_the_pr2_paper_stages_at_3_n() {
                 .map(|(_, s)| s.objective)
                 .fold(f64::INFINITY, f64::min);
             for (b, s) in &answers {
-                let gap = (s.objective - best).abs() / best.abs().max(1.0);
+                let gap = objective_gap(s.objective, best);
                 assert!(
                     gap < 1e-6,
                     "{b} on {what}: objective {} vs best {best} (gap {gap:e})",
@@ -101,6 +102,6 @@ fn solve_qp_gives_every_backend_s_optimum_on_a_real_stage() {
     }
     let best = objectives.iter().copied().fold(f64::INFINITY, f64::min);
     for f in objectives {
-        assert!((f - best).abs() / best.abs().max(1.0) < 1e-6);
+        assert!(objective_gap(f, best) < 1e-6);
     }
 }
