@@ -35,6 +35,17 @@ fn fig5_both_constraints_start_violated_then_hold_and_the_obstacle_slack_vanishe
         "the base starts inside the keep-out"
     );
     assert!(col(s, "height_left")[0] > z_max + 0.02 && col(s, "height_right")[0] > z_max + 0.02);
+    // The recorded distance is the task's own value: check it against the
+    // geometry. The keep-out is planar (the spec's default): base_link is at
+    // (base_x, base_y) in the floor plane, the obstacle at (−0.5, 0).
+    let (x, y) = (col(s, "q/base_x"), col(s, "q/base_y"));
+    for (i, d) in col(s, distance).into_iter().enumerate() {
+        let geometric = (x[i] + 0.5).hypot(y[i]);
+        assert!(
+            (d - geometric).abs() < 1e-12,
+            "row {i}: recorded distance {d}, geometry {geometric}"
+        );
+    }
     for d in after(s, distance, 5.0) {
         assert!(d >= radius - 1e-3, "distance {d} from t = 5 s on");
     }
