@@ -9,6 +9,7 @@
 use crate::error::{closest_names, KinematicsError};
 use crate::spatial::Pose;
 use nalgebra::{Rotation3, Vector3};
+use std::collections::HashMap;
 
 /// Index of a link (frame) in a [`KinematicTree`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -254,6 +255,10 @@ pub struct KinematicTree {
     joints: Vec<Joint>,
     /// For each variable, the index of its joint.
     variables: Vec<usize>,
+    /// Variable and link indices by name: lookups by name stay O(1), so
+    /// that naming every joint of a large model is linear, not quadratic.
+    variable_index: HashMap<String, usize>,
+    link_index: HashMap<String, usize>,
     /// For each joint, the last moving joint before it on the path from the
     /// root: the moving joints as a parent-pointer tree, so that storing
     /// every link's path costs one index, not the path's length.
@@ -267,7 +272,7 @@ impl KinematicTree {
     /// parents, anything but exactly one root, cycles, zero axes, unordered or
     /// NaN limits, non-finite origins and mimics of non-movable joints.
     pub fn new(links: &[String], joints: Vec<JointSpec>) -> Result<Self, KinematicsError> {
-        let mut link_index = std::collections::HashMap::new();
+        let mut link_index = HashMap::new();
         for (i, name) in links.iter().enumerate() {
             if link_index.insert(name.as_str(), i).is_some() {
                 return Err(KinematicsError::DuplicateName(name.clone()));
@@ -413,10 +418,17 @@ impl KinematicTree {
                 depth: 0,
             })
             .collect();
+        let link_index = link_order
+            .iter()
+            .enumerate()
+            .map(|(i, &old)| (link_names[old].clone(), i))
+            .collect();
         let mut tree = Self {
             links,
             joints,
             variables: Vec::new(),
+            variable_index: HashMap::new(),
+            link_index,
             previous_moving: Vec::new(),
         };
         tree.resolve_motions()?;
@@ -441,7 +453,13 @@ impl KinematicTree {
                 Motion::Fixed
             };
         }
-        let joint_index: std::collections::HashMap<&str, usize> = self
+        self.variable_index = self
+            .variables
+            .iter()
+            .enumerate()
+            .map(|(v, &j)| (self.joints[j].spec.name.clone(), v))
+            .collect();
+        let joint_index: HashMap<&str, usize> = self
             .joints
             .iter()
             .enumerate()
@@ -577,10 +595,9 @@ impl KinematicTree {
 
     /// The link named `name`; the error lists the closest names on a typo.
     pub fn link(&self, name: &str) -> Result<LinkId, KinematicsError> {
-        self.links
-            .iter()
-            .position(|l| l.name == name)
-            .map(LinkId)
+        self.link_index
+            .get(name)
+            .map(|&i| LinkId(i))
             .ok_or_else(|| KinematicsError::FrameNotFound {
                 name: name.to_string(),
                 closest: closest_names(name, self.links.iter().map(|l| l.name.as_str())),
@@ -594,9 +611,9 @@ impl KinematicTree {
 
     /// The index in `q` of the variable joint named `name`.
     pub fn variable(&self, name: &str) -> Result<usize, KinematicsError> {
-        self.variables
-            .iter()
-            .position(|&j| self.joints[j].spec.name == name)
+        self.variable_index
+            .get(name)
+            .copied()
             .ok_or_else(|| KinematicsError::JointNotFound {
                 name: name.to_string(),
                 closest: closest_names(name, self.variable_names()),
@@ -791,5 +808,27 @@ mod tests {
         assert_eq!(locked.dof(), 0);
         let angle = crate::spatial::rotation_log(&locked.joints()[1].spec.origin.rotation).z;
         assert!((angle - 1.1).abs() < 1e-12);
+        assert!(locked.variable("j").is_err());
+    }
+
+    #[test]
+    fn names_find_their_variables_and_links_after_a_lock() {
+        let t = KinematicTree::new(
+            &names(&["a", "b", "c", "d"]),
+            vec![rev("x", "a", "b"), rev("y", "b", "c"), rev("z", "c", "d")],
+        )
+        .unwrap();
+        assert_eq!(
+            [t.variable("x"), t.variable("z")].map(Result::unwrap),
+            [0, 2]
+        );
+        let locked = t.lock_joint("y", 0.3).unwrap();
+        assert_eq!(locked.variable("z").unwrap(), 1, "renumbered");
+        assert!(matches!(
+            locked.variable("y"),
+            Err(KinematicsError::JointNotFound { .. })
+        ));
+        assert_eq!(locked.link("d").unwrap(), LinkId(3));
+        assert!(locked.link("e").is_err());
     }
 }

@@ -166,8 +166,7 @@ pub fn run(
     let (mut failed, mut first_failure, mut violations) = (0usize, None, 0usize);
     let (mut degraded, mut run_ticks) = (0usize, 0usize);
     let mut first_degradation = None;
-    // One f32 per solved tick: the percentiles need them all.
-    let mut tick_us: Vec<f32> = Vec::new();
+    let mut tick_times = TickTimes::new();
     let mut disagreement = Accumulator::default();
     let tasks = recorder.tasks().to_vec();
     let mut last_reports: Vec<Option<(f64, Option<f64>, f64)>> = vec![None; tasks.len()];
@@ -230,7 +229,7 @@ pub fn run(
                 first_degradation
                     .get_or_insert_with(|| format!("t = {t:.3} s: stage `{stage}`, {why}"));
             }
-            tick_us.push((tick.tick_time.as_secs_f64() * 1e6) as f32);
+            tick_times.push(tick.tick_time);
             for (i, task) in tasks.iter().enumerate() {
                 let r = &tick.stack.stages[task.stage].tasks[task.index];
                 let value = if r.value.len() == 1 {
@@ -304,7 +303,6 @@ pub fn run(
         }),
         _ => None,
     };
-    let tick_us: Vec<f64> = tick_us.into_iter().map(f64::from).collect();
     let summary = Summary {
         spec: spec.name.clone(),
         solver: controller.backend_name().to_string(),
@@ -330,7 +328,7 @@ pub fn run(
         first_failure,
         degraded_ticks: degraded,
         first_degradation,
-        tick_time_us: Percentiles::of(&tick_us),
+        tick_time_us: tick_times.percentiles(),
         complete: run_ticks == ticks,
         overrides: options.overrides.clone(),
     };

@@ -94,6 +94,55 @@ impl Percentiles {
     }
 }
 
+/// The tick times of a run in a fixed-size histogram (a few hundred kB
+/// however many ticks): the p-th percentile is the tick of rank ⌈p·n⌉ to
+/// 0.1 % (three significant digits), the maximum exact.
+pub struct TickTimes {
+    histogram: hdrhistogram::Histogram<u32>,
+    max: std::time::Duration,
+}
+
+impl TickTimes {
+    /// The longest tick the histogram resolves; a longer one counts as this.
+    const LONGEST_NS: u64 = 3_600_000_000_000;
+
+    /// An empty record.
+    pub fn new() -> Self {
+        // Bounds 1 ns ..= 1 h and 3 significant digits are within the
+        // crate's limits (low ≥ 1, high ≥ 2·low, digits ≤ 5).
+        #[allow(clippy::expect_used)]
+        let histogram = hdrhistogram::Histogram::new_with_bounds(1, Self::LONGEST_NS, 3)
+            .expect("valid histogram bounds");
+        Self {
+            histogram,
+            max: std::time::Duration::ZERO,
+        }
+    }
+
+    /// Records one tick.
+    pub fn push(&mut self, tick: std::time::Duration) {
+        let ns = u64::try_from(tick.as_nanos()).unwrap_or(u64::MAX);
+        self.histogram
+            .saturating_record(ns.clamp(1, Self::LONGEST_NS));
+        self.max = self.max.max(tick);
+    }
+
+    /// `{p50, p99, max}` in µs; `None` when no tick was recorded.
+    pub fn percentiles(&self) -> Option<Percentiles> {
+        (self.histogram.len() > 0).then(|| Percentiles {
+            p50: self.histogram.value_at_quantile(0.5) as f64 * 1e-3,
+            p99: self.histogram.value_at_quantile(0.99) as f64 * 1e-3,
+            max: self.max.as_secs_f64() * 1e6,
+        })
+    }
+}
+
+impl Default for TickTimes {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 /// Per-arm manipulability statistics.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct PerArm {
@@ -188,11 +237,39 @@ pub struct Summary {
     pub degraded_ticks: usize,
     /// The first degraded tick's stage, level and reason, if any.
     pub first_degradation: Option<String>,
-    /// Whole-tick time of the ticks that solved (absent when none did).
+    /// Whole-tick time of the ticks that solved ([`TickTimes`]: p50 and p99
+    /// to 0.1 %, max exact; absent when none did).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tick_time_us: Option<Percentiles>,
     /// Whether every tick of the scenario ran (`false` after Ctrl-C).
     pub complete: bool,
     /// The `--set` overrides and the `--solver` the run was made with.
     pub overrides: Vec<String>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Duration;
+
+    #[test]
+    fn tick_times_give_the_percentiles_to_a_thousandth() {
+        let mut times = TickTimes::new();
+        assert_eq!(times.percentiles(), None);
+        // 1 µs ..= 1000 µs, shuffled: ranks 500 and 990 are 500 and 990 µs.
+        let mut v: Vec<f64> = (1..=1000).map(f64::from).collect();
+        v.reverse();
+        v.swap(3, 700);
+        for us in &v {
+            times.push(Duration::from_secs_f64(us * 1e-6));
+        }
+        let p = times.percentiles().unwrap();
+        for (got, want) in [(p.p50, 500.0), (p.p99, 990.0)] {
+            assert!((got - want).abs() <= 1e-3 * want, "{got} vs {want}");
+        }
+        assert_eq!(p.max, 1000.0);
+        // A tick beyond the histogram's hour still counts, and is the max.
+        times.push(Duration::from_secs(7200));
+        assert_eq!(times.percentiles().unwrap().max, 7.2e9);
+    }
 }

@@ -121,3 +121,29 @@ fn the_motion_meter_allocates_nothing_per_tick() {
     assert_eq!(info.count_total, 0, "{info:?}");
     assert_eq!(meter.finish().unwrap().reversals, 7 * 99);
 }
+
+/// README's "memory stays flat however long the run": the peak heap of a
+/// run (its recorder keeps at most `Timeseries::KEEP` rows, its tick times
+/// a fixed-size histogram) does not grow from 2·10⁴ to 2·10⁵ ticks.
+#[test]
+fn a_run_s_peak_heap_does_not_grow_with_its_length() {
+    use qpstack_specs::runner::{run, RunOptions};
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/ur5e_circle.ron");
+    // ur5e_circle ticks at 500 Hz: 40 s and 400 s.
+    let peak = |seconds: u32| {
+        let set = [format!("scenario.duration={seconds}")];
+        let spec = load_spec(path.as_ref(), &set).unwrap();
+        let mut ticks = 0;
+        let info = allocation_counter::measure(|| {
+            ticks = run(&spec, &Registry::new(), &RunOptions::default())
+                .unwrap()
+                .summary
+                .ticks;
+        });
+        (ticks, info.bytes_max)
+    };
+    let (short, long) = (peak(40), peak(400));
+    println!("peak heap: {short:?} and {long:?} (ticks, bytes)");
+    assert_eq!((short.0, long.0), (20_000, 200_000));
+    assert!(long.1 <= short.1 + 64 * 1024, "{short:?} → {long:?}");
+}

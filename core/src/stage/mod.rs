@@ -247,8 +247,9 @@ impl Stage {
         for v in variables {
             columns.extend(world.columns(v).map_err(|e| layout(e.to_string()))?);
         }
-        for (i, c) in columns.iter().enumerate() {
-            if columns[..i].contains(c) {
+        let mut seen = std::collections::HashSet::with_capacity(columns.len());
+        for c in &columns {
+            if !seen.insert(*c) {
                 return Err(layout(format!(
                     "variable `{}` is listed twice",
                     world.column_name(*c)
