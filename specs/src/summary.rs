@@ -129,7 +129,7 @@ impl TickTimes {
 
     /// `{p50, p99, max}` in µs; `None` when no tick was recorded.
     pub fn percentiles(&self) -> Option<Percentiles> {
-        (self.histogram.len() > 0).then(|| Percentiles {
+        (!self.histogram.is_empty()).then(|| Percentiles {
             p50: self.histogram.value_at_quantile(0.5) as f64 * 1e-3,
             p99: self.histogram.value_at_quantile(0.99) as f64 * 1e-3,
             max: self.max.as_secs_f64() * 1e6,
