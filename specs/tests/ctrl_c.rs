@@ -8,9 +8,8 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// Whether `parent` holds the staging folder `.NAME.partial-PID` of a run
-/// into `name`, which the
-/// runner makes once the handler is installed and the simulation starts.
+/// Whether `parent` holds the staging folder (`.NAME.partial-PID`) of a run
+/// into `name`: the runner makes it once the handler is installed.
 fn staging_exists(parent: &Path, name: &str) -> bool {
     std::fs::read_dir(parent).is_ok_and(|entries| {
         entries.flatten().any(|e| {

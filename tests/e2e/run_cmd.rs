@@ -190,6 +190,52 @@ fn compare_writes_a_table_json_and_overlay_plots() {
 }
 
 #[test]
+fn compare_runs_every_spec_on_the_first_spec_s_scenario() {
+    use qpstack_specs::registry::Registry;
+    use qpstack_specs::runner::{run, RunOptions};
+    // Fig. 5's input (forces along y, z and a torque about x) is not pr2_vkc's.
+    let dir = scratch_dir("compare-scenario");
+    let set = ["scenario.duration=0.5".to_string()];
+    let (first, second) = (spec_path("pr2_constraints"), spec_path("pr2_vkc"));
+    let out = qpstack(&[
+        "compare",
+        first.to_str().unwrap(),
+        second.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--set",
+        &set[0],
+    ]);
+    assert!(out.success, "{}", String::from_utf8_lossy(&out.stderr));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("comparison.json")).unwrap())
+            .unwrap();
+    assert_eq!(json["scenario_from"], first.display().to_string());
+    let compared = &json["specs"]["pr2_vkc"];
+    // The same spec run by the library on each scenario.
+    let summary_on = |scenario_of: &str| {
+        let mut spec = crate::load("pr2_vkc", &set);
+        spec.spec.scenario = crate::load(scenario_of, &set).spec.scenario;
+        let summary = run(&spec, &Registry::new(), &RunOptions::default())
+            .unwrap()
+            .summary;
+        serde_json::to_value(summary).unwrap()
+    };
+    let (on_first, on_own) = (summary_on("pr2_constraints"), summary_on("pr2_vkc"));
+    for key in ["closed_loop_error", "dual_arm_manipulability", "motion"] {
+        assert!(compared[key].is_object(), "{key}");
+        assert_eq!(
+            compared[key], on_first[key],
+            "{key} is the first scenario's"
+        );
+        assert_ne!(
+            compared[key], on_own[key],
+            "{key} differs on its own scenario"
+        );
+    }
+}
+
+#[test]
 fn a_run_that_cannot_start_fails_with_a_message_and_writes_nothing() {
     let dir = scratch_dir("run-bad");
     let spec = spec_path("pr2_vkc");
