@@ -686,6 +686,85 @@ mod tests {
         assert_eq!(named("roll_joint"), 1, "{svg}");
     }
 
+    /// The points of every polyline drawn in `colour` with more than two.
+    fn lines_in(svg: &str, colour: RGBColor) -> Vec<Vec<(f64, f64)>> {
+        let stroke = format!(
+            "stroke=\"#{:02X}{:02X}{:02X}\"",
+            colour.0, colour.1, colour.2
+        );
+        svg.lines()
+            .filter(|l| l.starts_with("<polyline") && l.contains(&stroke))
+            .filter_map(|l| l.split("points=\"").nth(1)?.split('"').next())
+            .map(|points| {
+                points
+                    .split_whitespace()
+                    .map(|p| {
+                        let (x, y) = p.split_once(',').unwrap();
+                        (x.parse().unwrap(), y.parse().unwrap())
+                    })
+                    .collect::<Vec<(f64, f64)>>()
+            })
+            .filter(|points| points.len() > 2)
+            .collect()
+    }
+
+    #[test]
+    fn a_figure_draws_its_data_on_one_affine_axis_per_panel() {
+        // Two series on one panel, sin(2πt) and −½ sin(2πt), and a limit.
+        let t: Vec<f64> = (0..200).map(|k| k as f64 / 199.0).collect();
+        let a: Vec<f64> = t
+            .iter()
+            .map(|t| (std::f64::consts::TAU * t).sin())
+            .collect();
+        let b: Vec<f64> = a.iter().map(|v| -0.5 * v).collect();
+        let panel = Panel::new(
+            "p",
+            "y",
+            vec![("a".into(), a.clone()), ("b".into(), b.clone())],
+        )
+        .limit("bound", 0.8);
+        let dir = scratch("affine");
+        assert!(figure(&dir.join("f"), "f", &t, &[panel]).unwrap());
+        let svg = std::fs::read_to_string(dir.join("f.svg")).unwrap();
+        let (drawn_a, drawn_b) = (lines_in(&svg, style(0).0), lines_in(&svg, style(1).0));
+        assert_eq!(
+            (drawn_a.len(), drawn_b.len()),
+            (1, 1),
+            "one line per series"
+        );
+        let (pa, pb) = (&drawn_a[0], &drawn_b[0]);
+        // The pixel map from the first series' extremes: x from t, y from the value.
+        let (lo, hi) = (pa[149], pa[49]); // sin = −1 at t ≈ 0.75, +1 at t ≈ 0.25
+        let y_of = |v: f64| lo.1 + (v - a[149]) * (hi.1 - lo.1) / (a[49] - a[149]);
+        let x_of = |s: f64| pa[0].0 + s * (pa[199].0 - pa[0].0);
+        assert!(hi.1 < lo.1, "larger values are drawn higher");
+        for (points, values) in [(pa, &a), (pb, &b)] {
+            assert_eq!(points.len(), values.len());
+            for ((x, y), (s, v)) in points.iter().zip(t.iter().zip(values.iter())) {
+                assert!((x - x_of(*s)).abs() <= 1.0, "x {x} for t = {s}");
+                assert!((y - y_of(*v)).abs() <= 1.0, "y {y} for value {v}");
+            }
+        }
+        // The limit is a horizontal line at the value's height.
+        let grey = svg
+            .lines()
+            .filter(|l| l.starts_with("<polyline") && l.contains("points="))
+            .filter_map(|l| {
+                let p = l.split("points=\"").nth(1)?.split('"').next()?;
+                let ys: Vec<f64> = p
+                    .split_whitespace()
+                    .map(|q| q.split_once(',').unwrap().1.parse().unwrap())
+                    .collect();
+                (ys.len() >= 2 && ys.iter().all(|y| *y == ys[0])).then_some(ys[0])
+            })
+            .any(|y| (y - y_of(0.8)).abs() <= 1.0);
+        assert!(grey, "a horizontal line at the limit 0.8");
+        assert!(
+            svg.contains(">a<") || svg.lines().any(|l| l.trim() == "a"),
+            "legend"
+        );
+    }
+
     #[test]
     fn every_symbol_of_the_figures_is_drawn_in_the_png() {
         // Each symbol alone, large: its glyph covers some pixels, and differs

@@ -135,6 +135,18 @@ fn every_pr2_paper_spec_runs_and_writes_the_paper_s_outputs() {
                 "{name}: {fig}.svg has text"
             );
         }
+        // The joint figure's legend names every joint with a velocity limit:
+        // the arms' (`*_joint`), not the base's (it has none) nor the
+        // virtual chains' (`vkc/x`, …).
+        let joints = std::fs::read_to_string(dir.join("joints.svg")).unwrap();
+        let legend: Vec<&str> = joints.lines().map(str::trim).collect();
+        for joint in header.iter().filter_map(|c| c.strip_prefix("qd/")) {
+            assert_eq!(
+                legend.contains(&joint),
+                joint.ends_with("_joint"),
+                "{name}: joint {joint} in joints.svg"
+            );
+        }
         assert!(
             !dir.join("summary.tmp").exists(),
             "no half-written summary is left"
