@@ -1,6 +1,6 @@
-//! Properties over randomised closed loops: whatever the UR5e's start
-//! (anywhere within its limits; the PR2 starts from its grasp pose), the
-//! targets, the wrenches and NaN bursts in the measurements,
+//! Properties over randomised closed loops: whatever the start (the UR5e's
+//! anywhere within its limits, the PR2's within 0.5 rad of its grasp pose),
+//! the targets, the wrenches and NaN bursts in the measurements,
 //! the integrated motion never leaves the hard joint-position and velocity
 //! limits, a NaN input gives an error whose answer is the stop command, the
 //! controller recovers on the next good input, and nothing panics.
@@ -15,7 +15,9 @@ use qpstack_specs::registry::Registry;
 
 /// One randomised closed loop of `ticks` ticks: the controller's command
 /// integrated at `dt`, NaN in `q` on the ticks of `nan_ticks`. Returns the
-/// worst excess over the position limits and over the velocity limits.
+/// worst excess over the position limits (rad or m) and over the velocity
+/// limits, relative to `1 + limit` (the backends hold a row to 1e-7 of its
+/// terms: the dense method's primal tolerance).
 fn closed_loop(
     c: &mut Controller,
     q0: DVector<f64>,
@@ -45,7 +47,11 @@ fn closed_loop(
         };
         for i in 0..tree.dof() {
             let l = tree.variable_joint(i).spec.limits;
-            over_v = nan_max(over_v, command[i].abs() - l.velocity);
+            // (an unlimited joint, the PR2's base, has nothing to exceed)
+            if l.velocity.is_finite() {
+                let excess = (command[i].abs() - l.velocity) / (1.0 + l.velocity);
+                over_v = nan_max(over_v, excess);
+            }
         }
         q += &command * dt;
         for i in 0..tree.dof() {
@@ -107,21 +113,30 @@ proptest! {
             |_| Vector6::zeros(),
         );
         prop_assert!(over_q <= 1e-9, "position limit exceeded by {over_q}");
-        prop_assert!(over_v <= 1e-9, "velocity limit exceeded by {over_v}");
+        prop_assert!(over_v <= 1e-7, "velocity limit exceeded by {over_v} (relative)");
     }
 
-    /// The PR2 under the VKC controller with random wrenches and NaN bursts:
-    /// the commands never exceed the velocity limits, the arms never their
-    /// hard position limits.
+    /// The PR2 under the VKC controller from random starts (each arm joint
+    /// up to 0.5 rad from the grasp pose, kept inside its hard limits), with
+    /// random wrenches and NaN bursts: the commands never exceed the velocity
+    /// limits, the arms never their hard position limits. It can fail: with
+    /// `JointLimits::value`'s upper row shifted by 0.5 rad
+    /// (tasks/src/limits.rs) it fails in its first cases.
     #[test]
     fn the_pr2_under_random_wrenches_and_nan_bursts_stays_within_its_limits(
+        offset in proptest::collection::vec(-0.5f64..0.5, 17),
         amplitude in proptest::collection::vec(-4.0f64..4.0, 6),
         period in proptest::collection::vec(2.0f64..12.0, 6),
         nan_ticks in proptest::collection::vec(0usize..300, 0..6),
     ) {
         let spec = load("pr2_vkc", &[]);
         let mut c = Controller::from_spec(&spec, &Registry::new()).unwrap();
-        let q0 = c.initial_positions();
+        let tree = c.world().state.tree().clone();
+        let mut q0 = c.initial_positions();
+        for (i, d) in offset.iter().enumerate().skip(3) {
+            let l = tree.variable_joint(i).spec.limits;
+            q0[i] = (q0[i] + d).clamp(l.lower + 1e-3, l.upper - 1e-3);
+        }
         let (over_q, over_v) = closed_loop(
             &mut c,
             q0,
@@ -136,6 +151,6 @@ proptest! {
             },
         );
         prop_assert!(over_q <= 1e-9, "position limit exceeded by {over_q}");
-        prop_assert!(over_v <= 1e-9, "velocity limit exceeded by {over_v}");
+        prop_assert!(over_v <= 1e-7, "velocity limit exceeded by {over_v} (relative)");
     }
 }
