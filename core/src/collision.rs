@@ -303,7 +303,7 @@ pub fn distance(a: &Shape, world_from_a: &Pose, b: &Shape, world_from_b: &Pose) 
         (Core::Box { pose: pa, half: ha }, Core::Box { pose: pb, half: hb }) => {
             let mut best = None::<Proximity>;
             let mut keep = |p: Proximity| {
-                if best.map_or(true, |b| p.distance < b.distance) {
+                if best.is_none_or(|b| p.distance < b.distance) {
                     best = Some(p);
                 }
             };
@@ -371,7 +371,7 @@ fn box_box_depth(pa: &Pose, ha: &Vector3<f64>, pb: &Pose, hb: &Vector3<f64>) -> 
             n = -n;
         }
         let overlap = extent(ra, ha, &n) + extent(rb, hb, &n) - n.dot(&gap);
-        if best.map_or(true, |b| overlap < b.0) {
+        if best.is_none_or(|b| overlap < b.0) {
             best = Some((overlap, n, kind, i, j));
         }
     };

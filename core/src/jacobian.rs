@@ -213,7 +213,7 @@ impl Derivatives {
 
 /// Makes `m` a zero `6 × width` matrix, allocating only when the width changes.
 fn zeroed(m: &mut Option<Matrix6xX<f64>>, width: usize) -> &mut Matrix6xX<f64> {
-    if m.as_ref().map_or(true, |j| j.ncols() != width) {
+    if m.as_ref().is_none_or(|j| j.ncols() != width) {
         *m = None;
     }
     let j = m.get_or_insert_with(|| Matrix6xX::zeros(width));

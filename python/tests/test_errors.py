@@ -99,3 +99,18 @@ def test_solve_qp_malformed():
         qpstack.solve_qp(np.eye(2), np.zeros(2), np.ones((1, 2)), np.zeros(2), np.zeros(1))
     with pytest.raises(ValueError, match="no solver backend"):
         qpstack.solve_qp(np.eye(2), np.zeros(2), solver="gurobi")
+
+
+def test_run_replaces_nothing_of_the_users(tmp_path):
+    """`out=` an existing file or a folder of the user's own files: refused
+    before the run, both left as they were (as `/dev/null` once was not)."""
+    mine = tmp_path / "mine.txt"
+    mine.write_text("mine")
+    own = tmp_path / "own"
+    own.mkdir()
+    (own / "notes.txt").write_text("mine")
+    for target, what in [(mine, "it is a file"), (own, "it is a folder of other files")]:
+        with pytest.raises(qpstack.QpstackError, match=what):
+            qpstack.run(SPECS / "ur5e_circle.ron", out=target, overrides=["scenario.duration=0.1"])
+    assert mine.read_text() == "mine"
+    assert [p.name for p in own.iterdir()] == ["notes.txt"]

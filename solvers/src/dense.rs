@@ -588,7 +588,7 @@ impl Scaled {
                 && (self.step_d.iter().zip(&self.last_d))
                     .chain(self.step_e.iter().zip(&self.last_e))
                     .all(|(s, l)| s * l == 1.0);
-            if undoes && (RUIZ_PASSES - pass) % 2 == 0 {
+            if undoes && (RUIZ_PASSES - pass).is_multiple_of(2) {
                 break;
             }
             last_sweep = undoes;
@@ -1519,7 +1519,7 @@ fn most_violated(
         for (sign, bound, violation) in [(1.0, l[r], l[r] - ax), (-1.0, u[r], ax - u[r])] {
             // A side met (violation ≤ 0) is below any threshold `tol · scale ≥ 0`.
             let candidate = violation > 0.0 || tol < 0.0;
-            if !(candidate && bound.is_finite() && worst.map_or(true, |(w, _)| violation > w)) {
+            if !(candidate && bound.is_finite() && worst.is_none_or(|(w, _)| violation > w)) {
                 continue;
             }
             let is_active =

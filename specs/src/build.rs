@@ -12,6 +12,7 @@ use nalgebra::{DVector, Vector3};
 use qpstack_core::constraint::{ConstraintRule, Relation};
 use qpstack_core::jacobian::JacobianKind;
 use qpstack_core::spatial::{Pose, Twist};
+use qpstack_core::stage::check_name;
 use qpstack_core::vkc::virtual_end_effector;
 use qpstack_core::{
     AttachedChain, Body, ChainId, Constraint, Frame, Grasp, KinematicState, KinematicTree,
@@ -355,6 +356,25 @@ fn stage(res: &Resolver, s: &StageSpec, registry: &Registry) -> Result<Stage, Sp
     let loaded = res.loaded;
     let world = res.world;
     let here = format!("\"{}\"", s.name);
+    let named = |name: &str, what: &str| {
+        check_name(name).map_err(|reason| {
+            // Located at the name's start: the source may spell what follows
+            // a control character as an escape.
+            let start: String = name
+                .chars()
+                .take_while(|c| !c.is_control() && !matches!(c, '\\' | '"'))
+                .collect();
+            loaded.error(
+                &format!("name: \"{start}"),
+                format!("{what} name `{}`: {reason}", name.escape_debug()),
+                None,
+            )
+        })
+    };
+    named(&s.name, "stage")?;
+    for t in &s.tasks {
+        named(&t.name, "task")?;
+    }
     let variables = s
         .variables
         .iter()

@@ -260,7 +260,7 @@ impl Controller {
         let found: Vec<TaskHandle> = stages
             .iter()
             .enumerate()
-            .filter(|(_, s)| stage.map_or(true, |n| s.name() == n))
+            .filter(|(_, s)| stage.is_none_or(|n| s.name() == n))
             .filter_map(|(i, s)| {
                 let constraint = s.constraint_index(task).ok()?;
                 Some(TaskHandle {

@@ -4,13 +4,25 @@
 //! unwritable target is found before the simulation starts. A run that ends
 //! in an error leaves the target as it was.
 //!
+//! Nothing of the user's is ever replaced: a run replaces only a missing
+//! target, an empty folder or a folder an earlier run wrote (it holds the
+//! marker file [`MARKER`]); anything else (a file, a link, a device, a
+//! folder of other files) is refused before the simulation starts. Two runs
+//! into one target at once are refused too: a run holds a lock file beside
+//! its target (`.NAME.lock`, removed when it ends) for as long as it runs.
+//!
 //! The default target is `out/<spec name>` for a plain run; a run with
 //! `--set` or `--solver` goes to `out/<spec name>@<8 hex digits>`, a hash
 //! of its overrides, so it never overwrites the plain run's outputs (its
 //! `summary.json` lists the overrides).
 
 use crate::runner::RunError;
+use std::fs::{File, OpenOptions, TryLockError};
 use std::path::{Path, PathBuf};
+
+/// The file in every run folder that says a run wrote it, so that a later
+/// run may replace the folder.
+pub const MARKER: &str = ".qpstack-run";
 
 /// The default output folder of a run of spec `name` with `overrides`.
 pub fn default_folder(name: &str, overrides: &[String]) -> PathBuf {
@@ -27,12 +39,30 @@ pub fn default_folder(name: &str, overrides: &[String]) -> PathBuf {
     base.join(format!("{name}@{hash:08x}"))
 }
 
-/// A run's folder while it is written: `staging` beside `target`.
+/// A run's folder while it is written: `staging` beside `target`, and
+/// the lock on `target` held meanwhile.
 #[derive(Debug)]
 pub struct RunFolder {
     target: PathBuf,
     staging: PathBuf,
+    /// Released (and its file removed) after the folder is dropped.
+    _lock: Lock,
     done: bool,
+}
+
+/// A lock file held open and locked; removed when dropped, while still
+/// held: a run that opened it meanwhile finds it gone after locking and
+/// locks anew (see [`lock`]).
+#[derive(Debug)]
+struct Lock {
+    _file: File,
+    path: PathBuf,
+}
+
+impl Drop for Lock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
 }
 
 fn output_error(what: &Path, e: impl std::fmt::Display) -> RunError {
@@ -54,6 +84,11 @@ impl RunFolder {
             _ => PathBuf::from("."),
         };
         std::fs::create_dir_all(&parent).map_err(|e| output_error(&parent, e))?;
+        let mut lock_name = std::ffi::OsString::from(".");
+        lock_name.push(name);
+        lock_name.push(".lock");
+        let lock = lock(target, &parent.join(lock_name))?;
+        replaceable(target)?;
         let mut staging_name = std::ffi::OsString::from(".");
         staging_name.push(name);
         staging_name.push(format!(".partial-{}", std::process::id()));
@@ -62,11 +97,16 @@ impl RunFolder {
             std::fs::remove_dir_all(&staging).map_err(|e| output_error(&staging, e))?;
         }
         std::fs::create_dir(&staging).map_err(|e| output_error(&staging, e))?;
-        Ok(Self {
+        let folder = Self {
             target: target.to_path_buf(),
             staging,
+            _lock: lock,
             done: false,
-        })
+        };
+        let marker = "A qpstack run wrote this folder: the next run into it replaces it.\n";
+        std::fs::write(folder.staging.join(MARKER), marker)
+            .map_err(|e| output_error(&folder.staging, e))?;
+        Ok(folder)
     }
 
     /// Where to write now.
@@ -74,9 +114,22 @@ impl RunFolder {
         &self.staging
     }
 
-    /// Moves the finished folder into place, replacing an older run's.
+    /// Moves the finished folder into place, replacing an older run's. If
+    /// something else took the target's place meanwhile, the run's folder
+    /// is moved beside it instead (`NAME.PID`), and the error says so.
     pub fn commit(mut self) -> Result<PathBuf, RunError> {
-        if self.target.exists() {
+        if let Err(refused) = replaceable(&self.target) {
+            let mut beside = self.target.clone().into_os_string();
+            beside.push(format!(".{}", std::process::id()));
+            let beside = PathBuf::from(beside);
+            std::fs::rename(&self.staging, &beside).map_err(|e| output_error(&beside, e))?;
+            self.done = true;
+            return Err(output_error(
+                &self.target,
+                format!("{refused}; this run's outputs are in {}", beside.display()),
+            ));
+        }
+        if std::fs::symlink_metadata(&self.target).is_ok() {
             let mut old_name = self.staging.clone().into_os_string();
             old_name.push(".old");
             let old = PathBuf::from(old_name);
@@ -101,4 +154,93 @@ impl Drop for RunFolder {
             let _ = std::fs::remove_dir_all(&self.staging);
         }
     }
+}
+
+/// Why `target` may not be replaced by a run, if it may not.
+fn replaceable(target: &Path) -> Result<(), RunError> {
+    let refuse = |what: &str| {
+        Err(output_error(
+            target,
+            format!(
+                "it is {what}, not a folder a qpstack run wrote (those hold `{MARKER}`), and a \
+                 run replaces nothing else: give another --out, or move it away yourself"
+            ),
+        ))
+    };
+    let meta = match std::fs::symlink_metadata(target) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(output_error(target, e)),
+        Ok(meta) => meta,
+    };
+    if meta.file_type().is_symlink() {
+        return refuse("a symbolic link");
+    }
+    if meta.is_file() {
+        return refuse("a file");
+    }
+    if !meta.is_dir() {
+        return refuse("a device or other special file");
+    }
+    let marked = std::fs::symlink_metadata(target.join(MARKER)).is_ok_and(|m| m.is_file());
+    let empty = std::fs::read_dir(target)
+        .map_err(|e| output_error(target, e))?
+        .next()
+        .is_none();
+    if marked || empty {
+        Ok(())
+    } else {
+        refuse("a folder of other files")
+    }
+}
+
+/// The lock on `target`: `path` created and locked, or an error if another
+/// run holds it.
+fn lock(target: &Path, path: &Path) -> Result<Lock, RunError> {
+    loop {
+        let file = OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(path)
+            .map_err(|e| output_error(path, e))?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(TryLockError::WouldBlock) => {
+                return Err(output_error(
+                    target,
+                    format!(
+                        "another qpstack run is writing it now (it holds {}): wait for it to \
+                         end, or give another --out",
+                        path.display()
+                    ),
+                ))
+            }
+            Err(TryLockError::Error(e)) => return Err(output_error(path, e)),
+        }
+        // The run that held it may have removed it before this one locked:
+        // then the lock is on a file no one else can find. Lock anew.
+        if same_file(&file, path) {
+            return Ok(Lock {
+                _file: file,
+                path: path.to_path_buf(),
+            });
+        }
+    }
+}
+
+/// Whether `path` still names the open `file`.
+#[cfg(unix)]
+fn same_file(file: &File, path: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (file.metadata(), std::fs::metadata(path)) {
+        (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+        _ => false,
+    }
+}
+
+/// Whether `path` still names the open `file` (a removed file cannot be
+/// reopened by name while open here).
+#[cfg(not(unix))]
+fn same_file(_file: &File, path: &Path) -> bool {
+    path.exists()
 }

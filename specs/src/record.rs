@@ -414,7 +414,7 @@ impl Timeseries {
     /// Offers one tick's row: kept if it falls on the stride; when the rows
     /// reach `KEEP`, every other one is dropped and the stride doubles.
     pub fn push(&mut self, row: Vec<f64>) {
-        if self.seen % self.stride == 0 {
+        if self.seen.is_multiple_of(self.stride) {
             if self.rows.len() == Self::KEEP {
                 let mut k = 0;
                 self.rows.retain(|_| {
@@ -423,7 +423,7 @@ impl Timeseries {
                 });
                 self.stride *= 2;
             }
-            if self.seen % self.stride == 0 {
+            if self.seen.is_multiple_of(self.stride) {
                 self.rows.push(row);
             }
         }

@@ -72,7 +72,7 @@ impl Task for PositionLimits {
 
     fn limit_row(&self, row: usize) -> Option<(usize, f64)> {
         let c = *self.columns.get(row / 2)?;
-        Some((c, if row % 2 == 0 { 1.0 } else { -1.0 }))
+        Some((c, if row.is_multiple_of(2) { 1.0 } else { -1.0 }))
     }
 
     fn gradient(&self, _ctx: &Context, out: &mut DMatrix<f64>) -> Result<(), TaskError> {

@@ -562,3 +562,29 @@ fn a_level_a_backend_only_almost_solved_is_reported_as_degraded() {
     // The answer is still sent: the same as the exact one.
     assert!((&r.velocities - &exact.velocities).nan_amax() < 1e-12);
 }
+
+#[test]
+fn a_name_with_a_slash_or_a_control_character_is_refused() {
+    let w = common::pr2_world(1);
+    let left = group(&w, "left", 3..10);
+    assert!(Stage::new("a/b", &w, &[Variables::Joints(left.clone())]).is_err());
+    assert!(Stage::new("", &w, &[Variables::Joints(left.clone())]).is_err());
+    let mut stage = Stage::new("a", &w, &[Variables::Joints(left)]).unwrap();
+    for name in ["b/c", "b\nc", ""] {
+        let err = stage
+            .add_constraint(Constraint::new(
+                name,
+                Box::new(reach(&w)),
+                rule(Relation::Equal, 1.0, None),
+            ))
+            .unwrap_err();
+        assert!(matches!(err, StageError::Layout { .. }), "{name:?}: {err}");
+    }
+    assert!(stage
+        .add_constraint(Constraint::new(
+            "b.c",
+            Box::new(reach(&w)),
+            rule(Relation::Equal, 1.0, None)
+        ))
+        .is_ok());
+}

@@ -127,7 +127,6 @@ fn an_unwritable_output_folder_is_found_before_the_run() {
     std::fs::write(&file, "not a folder").unwrap();
     let target = file.join("run");
     let spec = spec_path("ur5e_circle");
-    let started = std::time::Instant::now();
     let out = qpstack(&[
         "run",
         spec.to_str().unwrap(),
@@ -136,8 +135,134 @@ fn an_unwritable_output_folder_is_found_before_the_run() {
     ]);
     assert!(out.code == ExitCode::FAILURE);
     assert!(stderr(&out).contains("cannot write"), "{}", stderr(&out));
-    // 7500 ticks would take far longer than refusing at once.
-    assert!(started.elapsed().as_secs_f64() < 5.0);
+    // Refused before the simulation: it printed no summary.
+    assert!(
+        out.stdout.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+}
+
+/// `qpstack run ur5e_circle` for 0.1 s into `target`.
+fn short_run(target: &std::path::Path) -> crate::Output {
+    let spec = spec_path("ur5e_circle");
+    qpstack(&[
+        "run",
+        spec.to_str().unwrap(),
+        "--no-replay",
+        "--set",
+        "scenario.duration=0.1",
+        "--out",
+        target.to_str().unwrap(),
+    ])
+}
+
+/// The names in `dir`, sorted.
+fn names_in(dir: &std::path::Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+}
+
+#[test]
+fn a_run_replaces_only_nothing_an_empty_folder_or_a_folder_a_run_wrote() {
+    use qpstack_specs::output::MARKER;
+    let dir = scratch_dir("replace");
+    // A file, a folder of the user's own files, a link, a FIFO: refused,
+    // before the run, and left as they were.
+    let file = dir.join("file");
+    std::fs::write(&file, "mine").unwrap();
+    let own = dir.join("own");
+    std::fs::create_dir_all(&own).unwrap();
+    std::fs::write(own.join("notes.txt"), "mine").unwrap();
+    let link = dir.join("link");
+    let fifo = dir.join("fifo");
+    #[cfg(unix)]
+    {
+        std::os::unix::fs::symlink(&own, &link).unwrap();
+        assert!(std::process::Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap()
+            .success());
+    }
+    for (target, what) in [
+        (&file, "it is a file"),
+        (&own, "it is a folder of other files"),
+        (&link, "it is a symbolic link"),
+        (&fifo, "it is a device or other special file"),
+    ] {
+        if cfg!(not(unix)) && (target == &link || target == &fifo) {
+            continue;
+        }
+        let out = short_run(target);
+        assert!(out.code == ExitCode::FAILURE, "{what}");
+        let err = stderr(&out);
+        assert!(
+            err.contains(what) && err.contains("give another --out"),
+            "{err}"
+        );
+        assert!(out.stdout.is_empty(), "{what}: refused before the run");
+    }
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "mine");
+    assert_eq!(names_in(&own), ["notes.txt"]);
+    assert_eq!(
+        std::fs::read_to_string(own.join("notes.txt")).unwrap(),
+        "mine"
+    );
+    // An empty folder is replaced; the run's folder is marked, so the next
+    // run replaces it in turn; nothing else is left beside it.
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    for _ in 0..2 {
+        let out = short_run(&empty);
+        assert!(out.success, "{}", stderr(&out));
+        assert!(empty.join(MARKER).is_file() && empty.join("summary.json").is_file());
+    }
+    let mut expected = vec!["empty", "file", "own"];
+    if cfg!(unix) {
+        expected.extend(["fifo", "link"]);
+    }
+    expected.sort();
+    assert_eq!(names_in(&dir), expected);
+}
+
+#[test]
+fn two_runs_into_one_folder_at_once_cannot_mix_and_leave_nothing_behind() {
+    use qpstack_specs::output::RunFolder;
+    let dir = scratch_dir("concurrent");
+    let target = dir.join("run");
+    // A run holding the target: a second one is refused and names why.
+    let holder = RunFolder::create(&target).unwrap();
+    let out = short_run(&target);
+    assert!(out.code == ExitCode::FAILURE);
+    let err = stderr(&out);
+    assert!(
+        err.contains("another qpstack run is writing it now"),
+        "{err}"
+    );
+    drop(holder);
+    assert!(names_in(&dir).is_empty(), "{:?}", names_in(&dir));
+    // Four at once: each one lands whole or is refused, and only the
+    // target is left.
+    let outcomes: Vec<crate::Output> = std::thread::scope(|s| {
+        let runs: Vec<_> = (0..4).map(|_| s.spawn(|| short_run(&target))).collect();
+        runs.into_iter().map(|r| r.join().unwrap()).collect()
+    });
+    for out in &outcomes {
+        assert!(
+            out.success || stderr(out).contains("another qpstack run is writing it now"),
+            "{}",
+            stderr(out)
+        );
+    }
+    assert!(outcomes.iter().any(|o| o.success));
+    assert_eq!(names_in(&dir), ["run"]);
+    let csv = std::fs::read_to_string(target.join("timeseries.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 51, "one run's 50 rows and its header");
 }
 
 #[test]
@@ -243,4 +368,16 @@ fn a_long_run_keeps_a_bounded_series_in_memory_and_every_tick_on_disk() {
     assert!((t[1] - t[0] - 4.0 * 0.002).abs() < 1e-12);
     let csv = std::fs::read_to_string(dir.join("timeseries.csv")).unwrap();
     assert_eq!(csv.lines().count(), 50_001);
+}
+
+#[test]
+fn every_shipped_spec_records_each_column_once() {
+    for name in crate::shipped() {
+        let spec = crate::load(&name, &["scenario.duration=0.02".to_string()]);
+        let out = run(&spec, &Registry::new(), &RunOptions::default()).unwrap();
+        let columns = &out.series.columns;
+        let unique: std::collections::BTreeSet<&String> = columns.iter().collect();
+        assert_eq!(unique.len(), columns.len(), "{name}: {columns:?}");
+        assert!(columns.len() > 10, "{name}");
+    }
 }

@@ -529,3 +529,24 @@ fn bad_acceleration_limits_are_located_with_a_fix() {
     let err = String::from_utf8(out.stderr).unwrap();
     assert!(!out.success && err.contains("add `period"), "{err}");
 }
+
+#[test]
+fn a_slash_or_a_control_character_in_a_stage_or_task_name_is_refused_where_it_is() {
+    // `arm/tool/score` would be both stage `arm` task `tool` and stage `arm/tool`.
+    for (from, to, what) in [
+        ("name: \"arm\"", "name: \"arm/x\"", "stage name `arm/x`"),
+        ("name: \"tool\"", "name: \"to/ol\"", "task name `to/ol`"),
+        (
+            "name: \"tool\"",
+            "name: \"to\\u{0}ol\"",
+            "task name `to\\0ol`",
+        ),
+    ] {
+        let err = check_broken_in("ur5e_circle.ron", "slash", from, to);
+        assert!(err.contains(what), "{err}");
+        let (line, _) = located(&err, "broken.ron");
+        let text = shipped("ur5e_circle.ron");
+        let row = text.lines().nth(line - 1).unwrap();
+        assert!(row.contains(from), "{what}: line {line} is `{row}`");
+    }
+}

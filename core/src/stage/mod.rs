@@ -236,6 +236,26 @@ struct Workspace {
     written: usize,
 }
 
+/// Why `name` cannot name a stage or a task, if it cannot: the recorded
+/// columns are `stage/task/quantity`, so a `/` in a name would make two
+/// tasks one column (`x/y` + `z` and `x` + `y/z`), and a control character
+/// cannot be written into a figure or a CSV header.
+pub fn check_name(name: &str) -> Result<(), String> {
+    if name.is_empty() {
+        Err("a name cannot be empty".into())
+    } else if name.contains('/') {
+        Err(
+            "`/` separates a stage from its tasks in the recorded columns: use another \
+             character (`_`, `-`, `.`)"
+                .into(),
+        )
+    } else if name.chars().any(char::is_control) {
+        Err("a name cannot hold a control character".into())
+    } else {
+        Ok(())
+    }
+}
+
 impl Stage {
     /// A stage over `variables` of `world`.
     pub fn new(name: &str, world: &World, variables: &[Variables]) -> Result<Self, StageError> {
@@ -243,6 +263,7 @@ impl Stage {
             stage: name.to_string(),
             reason,
         };
+        check_name(name).map_err(|reason| layout(format!("stage name: {reason}")))?;
         let mut columns = Vec::new();
         for v in variables {
             columns.extend(world.columns(v).map_err(|e| layout(e.to_string()))?);
@@ -305,8 +326,13 @@ impl Stage {
         Some(self.constraints.get_mut(index)?.task.as_mut())
     }
 
-    /// Adds a constraint; a second one of the same name is refused.
+    /// Adds a constraint; a second one of the same name is refused, and so
+    /// is a name [`check_name`] refuses.
     pub fn add_constraint(&mut self, constraint: Constraint) -> Result<(), StageError> {
+        check_name(&constraint.name).map_err(|reason| StageError::Layout {
+            stage: self.name.clone(),
+            reason: format!("task name `{}`: {reason}", constraint.name.escape_debug()),
+        })?;
         if self.constraints.iter().any(|c| c.name == constraint.name) {
             return Err(StageError::Layout {
                 stage: self.name.clone(),
