@@ -66,7 +66,10 @@ pub enum ControllerError {
     /// The wrench is NaN or infinite.
     #[error("the measured wrench is not finite")]
     Wrench,
-    /// The time is NaN or goes backwards.
+    /// The time is not a finite number.
+    #[error("time {0} s is not a finite number")]
+    NonFiniteTime(f64),
+    /// The time does not go forward.
     #[error("time {time} s is not after the previous tick's {previous} s")]
     Time {
         /// This tick's time.
@@ -156,6 +159,9 @@ pub struct Controller {
     /// The last successful tick's time and velocities `[q̇; χ̇]`, from which
     /// the virtual chains are integrated.
     last: Option<f64>,
+    /// The time of the last tick that reached its solve, failed or not:
+    /// time only goes forward, whatever the solves did.
+    last_time: Option<f64>,
     last_velocities: DVector<f64>,
     /// Whether the last call to `step_into` succeeded: its velocities were
     /// the command sent (else the robot was stopped, and the acceleration
@@ -178,6 +184,7 @@ impl Controller {
             following: Vec::new(),
             halves,
             last: None,
+            last_time: None,
             last_velocities: DVector::zeros(0),
             commanded: false,
             chi: Vec::new(),
@@ -412,16 +419,13 @@ impl Controller {
         if wrench.iter().any(|v| !v.is_finite()) {
             return Err(ControllerError::Wrench);
         }
-        if let Some(previous) = self.last {
-            if time.is_nan() || time <= previous {
+        if !time.is_finite() {
+            return Err(ControllerError::NonFiniteTime(time));
+        }
+        if let Some(previous) = self.last_time {
+            if time <= previous {
                 return Err(ControllerError::Time { time, previous });
             }
-        }
-        if !time.is_finite() {
-            return Err(ControllerError::Time {
-                time,
-                previous: f64::NEG_INFINITY,
-            });
         }
         self.world
             .state
@@ -477,6 +481,7 @@ impl Controller {
             world: &self.world,
             inputs: &self.inputs,
         };
+        self.last_time = Some(time);
         self.stack
             .set_previous_command(commanded.then_some(&self.last_velocities));
         self.stack.solve_into(&ctx, &mut tick.stack)?;

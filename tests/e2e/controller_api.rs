@@ -220,3 +220,25 @@ fn a_task_without_a_target_says_so_and_the_spec_s_names_find_their_tasks() {
         "{err}"
     );
 }
+
+#[test]
+fn time_must_be_finite_and_go_forward_even_after_a_failed_solve() {
+    let (path, set) = crate::failing();
+    let spec = load_spec(path.as_ref(), &set).unwrap();
+    let mut c = Controller::from_spec(&spec, &Registry::new()).unwrap();
+    let q = c.initial_positions();
+    for t in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+        let err = c.step(q.as_slice(), t, None).unwrap_err();
+        assert!(matches!(err, ControllerError::NonFiniteTime(_)), "{err}");
+        assert!(err.to_string().contains("is not a finite number"), "{err}");
+    }
+    // Every solve of this spec fails: the tick at 1 s fails in its solve…
+    let failed = c.step(q.as_slice(), 1.0, None).unwrap_err();
+    assert!(matches!(failed, ControllerError::Stage(_)), "{failed}");
+    // …and still counts: a tick before it is refused.
+    let err = c.step(q.as_slice(), 0.5, None).unwrap_err();
+    assert!(
+        matches!(err, ControllerError::Time { time, previous } if time == 0.5 && previous == 1.0),
+        "{err}"
+    );
+}
