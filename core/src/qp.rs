@@ -39,6 +39,19 @@ pub enum QpError {
         /// The value.
         value: f64,
     },
+    /// A lower bound of `+∞` or an upper bound of `−∞`: no finite `x`
+    /// meets it (an absent side is `−∞` below, `+∞` above).
+    #[error("row {row}: a {side} bound of {value} cannot be met; an absent bound is {absent}")]
+    UnmeetableBound {
+        /// The row.
+        row: usize,
+        /// `lower` or `upper`.
+        side: &'static str,
+        /// The bound.
+        value: f64,
+        /// How to write an absent bound on that side.
+        absent: &'static str,
+    },
     /// `l[row] > u[row]`.
     #[error("row {row}: lower bound {lower} > upper bound {upper}")]
     BoundsCrossed {
@@ -315,6 +328,19 @@ fn check_bounds(l: &DVector<f64>, u: &DVector<f64>) -> Result<(), QpError> {
                 value,
             });
         }
+        if lower == f64::INFINITY || upper == f64::NEG_INFINITY {
+            let (side, value, absent) = if lower == f64::INFINITY {
+                ("lower", lower, "-inf")
+            } else {
+                ("upper", upper, "+inf")
+            };
+            return Err(QpError::UnmeetableBound {
+                row,
+                side,
+                value,
+                absent,
+            });
+        }
         if lower > upper {
             return Err(QpError::BoundsCrossed { row, lower, upper });
         }
@@ -521,6 +547,25 @@ mod tests {
             u.clone(),
         );
         assert!(matches!(e, Err(QpError::BoundsCrossed { row: 0, .. })));
+        // +∞ below or −∞ above is no bound anyone can meet (Clarabel said
+        // "solved" with x = 1e20 for it).
+        for (lower, upper, side) in [
+            (f64::INFINITY, f64::INFINITY, "lower"),
+            (f64::NEG_INFINITY, f64::NEG_INFINITY, "upper"),
+        ] {
+            let e = QpProblem::new(
+                p.clone(),
+                q.clone(),
+                a.clone(),
+                DVector::from_vec(vec![lower]),
+                DVector::from_vec(vec![upper]),
+            )
+            .unwrap_err();
+            assert!(
+                matches!(e, QpError::UnmeetableBound { row: 0, side: s, .. } if s == side),
+                "{e}"
+            );
+        }
         let mut bad = p.clone();
         bad[(0, 1)] = 0.5;
         let e = QpProblem::new(bad, q.clone(), a.clone(), l.clone(), u.clone());
