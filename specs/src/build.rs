@@ -44,6 +44,7 @@ pub fn build(loaded: &LoadedSpec, registry: &Registry) -> Result<Built, SpecErro
 fn build_loaded(loaded: &LoadedSpec, registry: &Registry) -> Result<Built, SpecError> {
     let spec = &loaded.spec;
     let tree = Arc::new(robot(loaded)?);
+    frame_aliases(loaded, &tree)?;
     let mut q = vec![0.0; tree.dof()];
     for (name, value) in &spec.robot.initial {
         let i = tree
@@ -140,6 +141,74 @@ fn build_loaded(loaded: &LoadedSpec, registry: &Registry) -> Result<Built, SpecE
         grasp,
         following,
     })
+}
+
+/// Each alias of `frames` names a link of `tree`, is no link's own name
+/// (it would redirect every use of that link) and is used somewhere.
+fn frame_aliases(loaded: &LoadedSpec, tree: &KinematicTree) -> Result<(), SpecError> {
+    let spec = &loaded.spec;
+    let at = |alias: &str| format!("\"{alias}\":");
+    let mut rest = spec.clone();
+    rest.frames.clear();
+    // (the spec serialises: its fields are strings, numbers and maps of them)
+    let value = serde_json::to_value(&rest).unwrap_or_default();
+    let mut used = std::collections::BTreeSet::new();
+    strings_in(&value, &mut used);
+    for (alias, link) in &spec.frames {
+        if tree.link(alias).is_ok() {
+            return Err(loaded.error(
+                &at(alias),
+                format!(
+                    "frame alias `{alias}` is also the name of a link: it would redirect every \
+                     use of that link"
+                ),
+                Some("give the alias a name no link has".into()),
+            ));
+        }
+        if tree.link(link).is_err() {
+            let message = if link == alias {
+                format!("frame alias `{alias}` names itself, not a link")
+            } else if spec.frames.contains_key(link) {
+                format!("frame alias `{alias}` names another alias, `{link}`, not a link")
+            } else {
+                return Err(loaded.unknown(
+                    "link (in `frames`)",
+                    link,
+                    tree.links().iter().map(|l| l.name.as_str()),
+                ));
+            };
+            return Err(loaded.error(
+                &at(alias),
+                message,
+                Some("an alias names a link of the robot".into()),
+            ));
+        }
+        if !used.contains(alias.as_str()) {
+            return Err(loaded.error(
+                &at(alias),
+                format!("frame alias `{alias}` is never used"),
+                Some("use it, or remove it".into()),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Every string in `value`.
+fn strings_in<'a>(value: &'a serde_json::Value, out: &mut std::collections::BTreeSet<&'a str>) {
+    match value {
+        serde_json::Value::String(s) => {
+            out.insert(s);
+        }
+        serde_json::Value::Array(items) => items.iter().for_each(|v| strings_in(v, out)),
+        serde_json::Value::Object(fields) => {
+            for (k, v) in fields {
+                out.insert(k);
+                strings_in(v, out);
+            }
+        }
+        _ => {}
+    }
 }
 
 fn robot(loaded: &LoadedSpec) -> Result<KinematicTree, SpecError> {
@@ -355,7 +424,7 @@ fn positive(loaded: &LoadedSpec, what: &str, v: f64) -> Result<(), SpecError> {
 fn stage(res: &Resolver, s: &StageSpec, registry: &Registry) -> Result<Stage, SpecError> {
     let loaded = res.loaded;
     let world = res.world;
-    let here = format!("\"{}\"", s.name);
+    let here = loaded.name_needle(&s.name);
     let named = |name: &str, what: &str| {
         check_name(name).map_err(|reason| {
             // Located at the name's start: the source may spell what follows
@@ -512,7 +581,7 @@ fn task(
 ) -> Result<Box<dyn Task>, SpecError> {
     let loaded = res.loaded;
     let world = res.world;
-    let here = format!("\"{}\"", t.name);
+    let here = loaded.name_needle(&t.name);
     let task_error = |e: TaskError| loaded.error(&here, format!("task `{}`: {e}", t.name), None);
     let root = world.state.tree().root();
     let reference = |r: &Option<String>| r.as_ref().map_or(Ok(root), |n| res.link(n));
@@ -660,6 +729,15 @@ fn task(
         }
         TaskKind::Custom { name, params } => {
             registry.make(name, params, res).map_err(|e| match e {
+                crate::registry::RegistryError::Unknown if registry.names().next().is_none() => {
+                    loaded.error(
+                        &format!("\"{name}\""),
+                        format!("unknown custom task `{name}`: no custom task is registered"),
+                        Some(
+                            "register it: `Registry::register` in Rust, `tasks=` in Python".into(),
+                        ),
+                    )
+                }
                 crate::registry::RegistryError::Unknown => {
                     loaded.unknown("custom task", name, registry.names())
                 }
@@ -760,7 +838,7 @@ fn constraint(
     registry: &Registry,
 ) -> Result<Constraint, SpecError> {
     let loaded = res.loaded;
-    let here = format!("\"{}\"", t.name);
+    let here = loaded.name_needle(&t.name);
     let task = task(res, t, columns, registry)?;
     let relation = match t.relation {
         None => task.relation(),

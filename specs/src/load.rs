@@ -103,6 +103,18 @@ impl LoadedSpec {
         self.error_at(needle, 0, message, help)
     }
 
+    /// The text that locates what is named `name` (a stage or a task):
+    /// `name: "NAME"` where the source has it, else `"NAME"` (never a frame
+    /// alias or a link of the same name before it).
+    pub fn name_needle(&self, name: &str) -> String {
+        let field = format!("name: \"{name}\"");
+        if self.source.contains(&field) {
+            field
+        } else {
+            format!("\"{name}\"")
+        }
+    }
+
     /// [`error`](Self::error) located at the `nth` occurrence of `needle`
     /// (0 is the first; the first if there are fewer), e.g. a name given twice.
     pub fn error_at(
@@ -134,7 +146,11 @@ impl LoadedSpec {
             Some(c) => Some(format!("write `\"{c}\"` instead")),
             None => {
                 let all: Vec<String> = valid.into_iter().map(|v| format!("`\"{v}\"`")).collect();
-                Some(format!("valid names: {}", all.join(", ")))
+                if all.is_empty() {
+                    Some(format!("there is no {what} to name here"))
+                } else {
+                    Some(format!("valid names: {}", all.join(", ")))
+                }
             }
         };
         self.error(

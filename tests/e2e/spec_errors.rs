@@ -550,3 +550,53 @@ fn a_slash_or_a_control_character_in_a_stage_or_task_name_is_refused_where_it_is
         assert!(row.contains(from), "{what}: line {line} is `{row}`");
     }
 }
+
+#[test]
+fn a_frame_alias_must_name_a_link_be_no_link_s_name_and_be_used() {
+    let from = "frames: { \"tool\": \"tool0\" }";
+    for (to, what) in [
+        (
+            "frames: { \"tool\": \"tool0\", \"tool0\": \"base_link\" }",
+            "frame alias `tool0` is also the name of a link",
+        ),
+        (
+            "frames: { \"tool\": \"tool0\", \"tip\": \"tool\" }",
+            "frame alias `tip` names another alias, `tool`, not a link",
+        ),
+        (
+            "frames: { \"tool\": \"tool0\", \"me\": \"me\" }",
+            "frame alias `me` names itself",
+        ),
+        (
+            "frames: { \"tool\": \"tool0\", \"spare\": \"tool0\" }",
+            "frame alias `spare` is never used",
+        ),
+    ] {
+        let err = check_broken_in("ur5e_circle.ron", "alias", from, to);
+        assert!(err.contains(what), "{err}");
+        let (line, column) = located(&err, "broken.ron");
+        let row = shipped("ur5e_circle.ron").replacen(from, to, 1);
+        let row = row.lines().nth(line - 1).unwrap();
+        let alias = what.split('`').nth(1).unwrap();
+        assert!(
+            row[column - 1..].starts_with(&format!("\"{alias}\":")),
+            "{what}: at `{row}` column {column}"
+        );
+    }
+}
+
+#[test]
+fn a_task_s_error_is_located_at_the_task_not_at_an_alias_of_its_name() {
+    // The task `tool` and the alias `tool` (line 15): the error is the task's.
+    let err = check_broken_in(
+        "ur5e_circle.ron",
+        "task-line",
+        "radius: 0.1",
+        "radius: -0.1",
+    );
+    assert!(err.contains("radius"), "{err}");
+    let (line, _) = located(&err, "broken.ron");
+    let text = shipped("ur5e_circle.ron");
+    let row = text.lines().nth(line - 1).unwrap();
+    assert!(row.contains("(name: \"tool\""), "line {line} is `{row}`");
+}
