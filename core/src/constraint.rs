@@ -190,6 +190,23 @@ mod tests {
         )
         .unwrap();
         assert_eq!(band.bounds(0.5, 0.0, 0.0), (-1.5, 0.5));
+        // A margin narrows the band from both sides: γ_d + l + m ≤ γ ≤ γ_d + u − m,
+        // and the feed-forward shifts both rows.
+        let narrowed = ConstraintRule::new(
+            Relation::Band {
+                lower: -1.0,
+                upper: 1.0,
+            },
+            2.0,
+            0.25,
+            None,
+        )
+        .unwrap();
+        let (e, ff) = (0.5, 0.125);
+        assert_eq!(
+            narrowed.bounds(e, 0.0, ff),
+            (-2.0 * (e + 1.0 - 0.25) - ff, -2.0 * (e - 1.0 + 0.25) - ff)
+        );
     }
 
     #[test]

@@ -47,8 +47,9 @@ pub enum KinematicsError {
     /// The joints do not form one tree: no root, several roots, or a cycle.
     #[error("the links do not form one tree: {0}")]
     NotATree(String),
-    /// A moving joint with a zero (or non-finite) axis.
-    #[error("joint `{0}` has a zero or non-finite axis")]
+    /// A moving joint with a zero axis (a non-finite one is
+    /// [`NonFinite`](Self::NonFinite)).
+    #[error("joint `{0}` has a zero axis: give the direction it moves along")]
     ZeroAxis(String),
     /// Joint limits that are not ordered or not numbers.
     #[error("joint `{joint}` has invalid limits: {reason}")]
@@ -58,13 +59,16 @@ pub enum KinematicsError {
         /// What is wrong.
         reason: String,
     },
-    /// A mimic joint that follows a joint which is missing or not a variable.
-    #[error("joint `{joint}` mimics `{target}`, which is not a movable joint")]
+    /// A mimic joint that follows a joint which is missing, fixed or a
+    /// mimic itself.
+    #[error("joint `{joint}` mimics `{target}`, {reason}")]
     InvalidMimic {
         /// The mimic joint.
         joint: String,
         /// The joint it names.
         target: String,
+        /// What `target` is instead of a movable joint.
+        reason: String,
     },
     /// A number that must be finite is NaN or infinite.
     #[error("{0} is not a finite number")]

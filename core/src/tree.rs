@@ -247,6 +247,22 @@ impl Iterator for Support<'_> {
     }
 }
 
+/// `axis` of joint `joint` as a unit vector, computed without overflow or
+/// underflow (scaled by its largest entry first, so 1e200 is a direction).
+pub(crate) fn unit_axis(axis: &Vector3<f64>, joint: &str) -> Result<Vector3<f64>, KinematicsError> {
+    if axis.iter().any(|v| !v.is_finite()) {
+        return Err(KinematicsError::NonFinite(format!(
+            "the axis of joint `{joint}`"
+        )));
+    }
+    let largest = axis.amax();
+    if largest == 0.0 {
+        return Err(KinematicsError::ZeroAxis(joint.to_string()));
+    }
+    let scaled = axis / largest;
+    Ok(scaled / scaled.norm())
+}
+
 /// A tree of links and joints; see the module docs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct KinematicTree {
@@ -316,11 +332,15 @@ impl KinematicTree {
                 )));
             }
             if spec.kind.is_movable() {
-                let n = spec.axis.norm();
-                if !(n.is_finite() && n > 1e-12) {
-                    return Err(KinematicsError::ZeroAxis(spec.name));
+                spec.axis = unit_axis(&spec.axis, &spec.name)?;
+            }
+            if let Some(m) = &spec.mimic {
+                if !(m.multiplier.is_finite() && m.offset.is_finite()) {
+                    return Err(KinematicsError::NonFinite(format!(
+                        "the mimic multiplier or offset of joint `{}`",
+                        spec.name
+                    )));
                 }
-                spec.axis /= n;
             }
             if spec.kind == JointKind::Continuous {
                 spec.limits.lower = f64::NEG_INFINITY;
@@ -336,6 +356,9 @@ impl KinematicTree {
             .collect();
         let root = match roots.as_slice() {
             [r] => *r,
+            [] if links.is_empty() => {
+                return Err(KinematicsError::NotATree("the robot has no link".into()))
+            }
             [] => {
                 return Err(KinematicsError::NotATree(
                     "there is no root link (a cycle)".into(),
@@ -483,11 +506,22 @@ impl KinematicTree {
                         offset: m.offset,
                     },
                 )),
-                _ => {
+                target => {
+                    let reason = match target.and(joint_index.get(m.joint.as_str())) {
+                        None => "which does not exist".to_string(),
+                        Some(&t) => match &self.joints[t].spec.mimic {
+                            Some(its) => format!(
+                                "which mimics `{}` itself: mimic the joint it follows",
+                                its.joint
+                            ),
+                            None => "which is not a movable joint".to_string(),
+                        },
+                    };
                     return Err(KinematicsError::InvalidMimic {
                         joint: j.spec.name.clone(),
                         target: m.joint.clone(),
-                    })
+                        reason,
+                    });
                 }
             }
         }
@@ -774,6 +808,66 @@ mod tests {
             err(&["a", "a"], vec![]),
             KinematicsError::DuplicateName(_)
         ));
+    }
+
+    #[test]
+    fn each_wrong_tree_gets_its_own_words() {
+        let err = |links: &[&str], joints| KinematicTree::new(&names(links), joints).unwrap_err();
+        assert_eq!(
+            err(&[], vec![]).to_string(),
+            "the links do not form one tree: the robot has no link"
+        );
+        // A huge but finite axis is a direction; an infinite one is not a number.
+        let mut huge = rev("j", "a", "b");
+        huge.axis = Vector3::new(0.0, 0.0, 1e200);
+        let t = KinematicTree::new(&names(&["a", "b"]), vec![huge.clone()]).unwrap();
+        assert_eq!(t.joints()[0].spec.axis, Vector3::z());
+        huge.axis = Vector3::new(0.0, f64::INFINITY, 0.0);
+        assert!(matches!(
+            err(&["a", "b"], vec![huge]),
+            KinematicsError::NonFinite(_)
+        ));
+        // Mimics: of a missing joint, of a mimic, with a NaN multiplier.
+        let mimic = |name: &str, parent: &str, child: &str, of: &str, multiplier: f64| {
+            let mut j = rev(name, parent, child);
+            j.mimic = Some(MimicSpec {
+                joint: of.into(),
+                multiplier,
+                offset: 0.0,
+            });
+            j
+        };
+        let words = |joints| err(&["a", "b", "c", "d"], joints).to_string();
+        let missing = words(vec![
+            rev("j", "a", "b"),
+            mimic("m", "b", "c", "ghost", 1.0),
+            rev("k", "c", "d"),
+        ]);
+        assert!(
+            missing.contains("mimics `ghost`, which does not exist"),
+            "{missing}"
+        );
+        let chained = words(vec![
+            rev("j", "a", "b"),
+            mimic("m", "b", "c", "j", 1.0),
+            mimic("n", "c", "d", "m", 1.0),
+        ]);
+        assert!(chained.contains("which mimics `j` itself"), "{chained}");
+        let cycle = words(vec![
+            mimic("m", "a", "b", "n", 1.0),
+            mimic("n", "b", "c", "m", 1.0),
+            rev("k", "c", "d"),
+        ]);
+        assert!(cycle.contains("itself"), "{cycle}");
+        let nan = words(vec![
+            rev("j", "a", "b"),
+            mimic("m", "b", "c", "j", f64::NAN),
+            rev("k", "c", "d"),
+        ]);
+        assert!(
+            nan.contains("mimic multiplier or offset of joint `m`"),
+            "{nan}"
+        );
     }
 
     #[test]

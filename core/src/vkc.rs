@@ -47,11 +47,7 @@ impl VirtualChain {
     /// A chain of the given joints; axes are normalised, zero axes rejected.
     pub fn new(name: &str, mut joints: Vec<VirtualJoint>) -> Result<Self, KinematicsError> {
         for j in &mut joints {
-            let n = j.axis.norm();
-            if !(n.is_finite() && n > 1e-12) {
-                return Err(KinematicsError::ZeroAxis(format!("{name}/{}", j.name)));
-            }
-            j.axis /= n;
+            j.axis = crate::tree::unit_axis(&j.axis, &format!("{name}/{}", j.name))?;
         }
         Ok(Self {
             name: name.to_string(),
