@@ -68,7 +68,7 @@ pub enum KinematicsError {
         /// The joint it names.
         target: String,
         /// What `target` is instead of a movable joint.
-        reason: String,
+        reason: &'static str,
     },
     /// A number that must be finite is NaN or infinite.
     #[error("{0} is not a finite number")]

@@ -508,14 +508,11 @@ impl KinematicTree {
                 )),
                 target => {
                     let reason = match target.and(joint_index.get(m.joint.as_str())) {
-                        None => "which does not exist".to_string(),
-                        Some(&t) => match &self.joints[t].spec.mimic {
-                            Some(its) => format!(
-                                "which mimics `{}` itself: mimic the joint it follows",
-                                its.joint
-                            ),
-                            None => "which is not a movable joint".to_string(),
-                        },
+                        None => "which does not exist",
+                        Some(&t) if self.joints[t].spec.mimic.is_some() => {
+                            "which is a mimic itself: mimic the joint it follows"
+                        }
+                        Some(_) => "which is not a movable joint",
                     };
                     return Err(KinematicsError::InvalidMimic {
                         joint: j.spec.name.clone(),
@@ -852,13 +849,13 @@ mod tests {
             mimic("m", "b", "c", "j", 1.0),
             mimic("n", "c", "d", "m", 1.0),
         ]);
-        assert!(chained.contains("which mimics `j` itself"), "{chained}");
+        assert!(chained.contains("which is a mimic itself"), "{chained}");
         let cycle = words(vec![
             mimic("m", "a", "b", "n", 1.0),
             mimic("n", "b", "c", "m", 1.0),
             rev("k", "c", "d"),
         ]);
-        assert!(cycle.contains("itself"), "{cycle}");
+        assert!(cycle.contains("which is a mimic itself"), "{cycle}");
         let nan = words(vec![
             rev("j", "a", "b"),
             mimic("m", "b", "c", "j", f64::NAN),
