@@ -67,11 +67,17 @@ pub enum Shape {
     },
 }
 
+/// The largest coordinate or radius of a shape, in metres: far beyond any
+/// robot's or room's (a larger one is a mistake of units), and small enough
+/// that squared distances cannot overflow (1e154 m did, and a capsule became
+/// a sphere).
+pub const LARGEST: f64 = 1e6;
+
 /// A shape or body that fails validation.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum CollisionError {
-    /// A radius that is not a finite number > 0.
-    #[error("a radius must be a finite number > 0, got {0}")]
+    /// A radius that is not a number in (0, [`LARGEST`]].
+    #[error("a radius must be a number > 0 and at most 1e6 m, got {0}")]
     Radius(f64),
     /// A point, offset or half extent that is not finite (or a half extent ≤ 0).
     #[error("{0}")]
@@ -85,17 +91,17 @@ impl Shape {
     /// Checks that radii are finite and > 0, points finite and half extents finite and > 0.
     pub fn validate(&self) -> Result<(), CollisionError> {
         let finite = |v: &Vector3<f64>, what: &str| {
-            if v.iter().all(|x| x.is_finite()) {
+            if v.iter().all(|x| x.abs() <= LARGEST) {
                 Ok(())
             } else {
                 Err(CollisionError::Geometry(format!(
-                    "{what} must be 3 finite numbers, got {:?}",
+                    "{what} must be 3 finite numbers within {LARGEST:e} m, got {:?}",
                     v.as_slice()
                 )))
             }
         };
         let radius = |r: f64| {
-            if r.is_finite() && r > 0.0 {
+            if r > 0.0 && r <= LARGEST {
                 Ok(())
             } else {
                 Err(CollisionError::Radius(r))
@@ -172,12 +178,13 @@ impl Body {
             return Err(CollisionError::Link(link.0, n));
         }
         shape.validate()?;
-        let finite = offset.translation.iter().all(|v| v.is_finite())
+        let finite = offset.translation.iter().all(|v| v.abs() <= LARGEST)
             && offset.rotation.matrix().iter().all(|v| v.is_finite());
         if !finite {
             return Err(CollisionError::Geometry(format!(
-                "the offset of a body on link `{}` is not finite",
-                tree.link_name(link)
+                "its position must be 3 finite numbers within {LARGEST:e} m and its rotation \
+                 finite, got {:?}",
+                offset.translation.as_slice()
             )));
         }
         Ok(Self {

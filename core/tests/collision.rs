@@ -369,3 +369,31 @@ fn sphere_and_capsule_overlaps_are_exact_depths() {
         );
     }
 }
+
+#[test]
+fn geometry_beyond_a_million_metres_is_refused_not_overflowed() {
+    // A capsule end at 1e154 m made the squared distances overflow, and the
+    // capsule a sphere.
+    for shape in [
+        Shape::Capsule {
+            a: Vector3::zeros(),
+            b: Vector3::new(1e154, 0.0, 0.0),
+            radius: 0.1,
+        },
+        Shape::Sphere {
+            centre: Vector3::zeros(),
+            radius: 2e6,
+        },
+        Shape::Box {
+            half_extents: Vector3::new(1.0, 1.0, 1e7),
+        },
+    ] {
+        assert!(shape.validate().is_err(), "{shape:?}");
+    }
+    let fine = Shape::Capsule {
+        a: Vector3::zeros(),
+        b: Vector3::new(1e6, 0.0, 0.0),
+        radius: 0.1,
+    };
+    assert!(fine.validate().is_ok());
+}

@@ -439,6 +439,12 @@ impl Controller {
             (Vector3::from_column_slice(&p), r)
         } else {
             let m = matrix(pose, "pose", [Some(4), Some(4)])?;
+            let bottom = [m[(3, 0)], m[(3, 1)], m[(3, 2)], m[(3, 3)]];
+            if bottom != [0.0, 0.0, 0.0, 1.0] {
+                return Err(ControllerError::new_err(format!(
+                    "a 4x4 pose's bottom row must be [0, 0, 0, 1], got {bottom:?}"
+                )));
+            }
             (
                 Vector3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]),
                 m.view((0, 0), (3, 3)).into_owned(),

@@ -111,6 +111,11 @@ def test_set_target_moves_the_tool():
     assert np.linalg.norm(c.frame_pose("tool0")[:3, 3] - goal[:3, 3]) < 1e-4
     # (position, rotation) is the same target.
     c.set_target("arm/tool", (goal[:3, 3], goal[:3, :3]), [0.0] * 6)
+    # A 4x4 pose that is not homogeneous is refused, not half-read.
+    skewed = goal.copy()
+    skewed[3, 0] = 0.5
+    with pytest.raises(qpstack.ControllerError, match=r"bottom row must be \[0, 0, 0, 1\]"):
+        c.set_target("tool", skewed, np.zeros(6))
 
 
 def test_overrides_dict():

@@ -297,7 +297,8 @@ fn collision_bodies(
             )
         })?;
         let link = link_in(loaded, tree, link)?;
-        robot.push(body(loaded, tree, link, b)?);
+        let what = format!("body {} (on `{}`)", robot.len() + 1, tree.link_name(link));
+        robot.push(body(loaded, tree, link, b, (&what, "bodies:"))?);
     }
     let mut world = Vec::new();
     for b in &c.world {
@@ -308,7 +309,8 @@ fn collision_bodies(
                 Some("put it under `bodies`, or remove `link`".into()),
             ));
         }
-        world.push(body(loaded, tree, tree.root(), b)?);
+        let what = format!("world body {}", world.len() + 1);
+        world.push(body(loaded, tree, tree.root(), b, (&what, "world:"))?);
     }
     Ok((robot, world))
 }
@@ -319,6 +321,7 @@ fn body(
     tree: &KinematicTree,
     link: qpstack_core::LinkId,
     b: &BodySpec,
+    (what, here): (&str, &str),
 ) -> Result<Body, SpecError> {
     let v = |x: &Xyz| Vector3::from(x.0);
     let shape = match (&b.sphere, &b.capsule, &b.cuboid) {
@@ -346,13 +349,8 @@ fn body(
         b.position.map_or([0.0; 3], |p| p.0),
         b.rpy.map_or([0.0; 3], |r| r.0),
     );
-    Body::new(tree, link, offset, shape).map_err(|e| {
-        loaded.error(
-            "collision:",
-            format!("a body on `{}`: {e}", tree.link_name(link)),
-            None,
-        )
-    })
+    Body::new(tree, link, offset, shape)
+        .map_err(|e| loaded.error(here, format!("collision {what}: {e}"), None))
 }
 
 /// The damper of a collision task kind (`None` for any other kind).

@@ -17,6 +17,16 @@ use thiserror::Error;
 /// How far `RᵀR` may be from `I`, and `det R` from 1, for a valid rotation.
 const ROTATION_TOLERANCE: f64 = 1e-9;
 
+/// `v` as a unit vector, scaled by its largest entry first so that no
+/// finite `v` overflows; `None` for zero.
+fn unit(v: &Vector3<f64>) -> Option<Vector3<f64>> {
+    let largest = v.amax();
+    (largest > 0.0).then(|| {
+        let scaled = v / largest;
+        scaled / scaled.norm()
+    })
+}
+
 /// Below this sine of the angle between `start` and the normal, a circle's
 /// start direction counts as parallel to the normal.
 const PARALLEL_TOLERANCE: f64 = 1e-9;
@@ -25,7 +35,7 @@ const PARALLEL_TOLERANCE: f64 = 1e-9;
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum TrajectoryError {
     /// An empty waypoint list.
-    #[error("no waypoints: give at least one Waypoint (one waypoint holds its pose; Trajectory::Fixed does the same)")]
+    #[error("no waypoints: give at least one (a single waypoint holds its pose)")]
     NoWaypoints,
     /// A waypoint time not after the previous one.
     #[error("waypoint {index}: time {time} s is not after the previous waypoint's {previous} s; give strictly increasing times")]
@@ -44,7 +54,7 @@ pub enum TrajectoryError {
         what: String,
     },
     /// A rotation matrix that is not orthonormal with determinant +1.
-    #[error("{what} is not a rotation (max |RᵀR − I| = {orthogonality:.3e}, det R = {determinant}); build it with Rotation3::from_euler_angles, from_axis_angle or from_matrix, not from_matrix_unchecked")]
+    #[error("{what} is not a rotation (max |RᵀR − I| = {orthogonality:.3e}, det R = {determinant}): give an orthonormal matrix with determinant +1, or roll, pitch and yaw angles")]
     NotARotation {
         /// Which rotation, e.g. `waypoint 0 rotation`.
         what: String,
@@ -217,22 +227,19 @@ impl Circle {
                 "period is {period} s; give a period > 0 (reverse the normal to go the other way)"
             ));
         }
-        let length = normal.norm();
-        if length == 0.0 {
-            return bad(
-                "the plane normal is zero; give a non-zero normal, e.g. Vector3::z()".into(),
-            );
-        }
-        let normal = normal / length;
-        let start_length = start.norm();
-        if start_length == 0.0 {
+        // Both scaled by their largest entry first: a normal of 1e200 is a
+        // direction, not an overflow to infinity (which made the circle a line).
+        let Some(normal) = unit(&normal) else {
+            return bad("the plane normal is zero; give a non-zero normal, e.g. [0, 0, 1]".into());
+        };
+        let Some(start) = unit(&start) else {
             return bad(
                 "the start direction is zero; give a non-zero direction in the plane".into(),
             );
-        }
+        };
         let in_plane = start - normal * normal.dot(&start);
         let in_plane_length = in_plane.norm();
-        if in_plane_length <= PARALLEL_TOLERANCE * start_length {
+        if in_plane_length <= PARALLEL_TOLERANCE {
             return bad(
                 "the start direction is parallel to the normal; give a direction in the plane (perpendicular to the normal)"
                     .into(),

@@ -438,7 +438,7 @@ fn waypoints_reject_bad_lists() {
         );
     }
     let err = Waypoints::new(vec![], Interpolation::Linear).unwrap_err();
-    assert!(err.to_string().contains("at least one Waypoint"), "{err}");
+    assert!(err.to_string().contains("give at least one"), "{err}");
 
     // A NaN or infinite time, named by index.
     for time in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
@@ -535,7 +535,10 @@ fn validate_pose_rejects_nan_and_non_rotations() {
     let off = Pose::new(Rotation3::from_matrix_unchecked(off), good.translation);
     let err = Trajectory::validate_pose(&off).unwrap_err();
     assert!(matches!(err, TrajectoryError::NotARotation { .. }), "{err}");
-    assert!(err.to_string().contains("from_matrix_unchecked"), "{err}");
+    assert!(
+        err.to_string().contains("give an orthonormal matrix"),
+        "{err}"
+    );
 
     // `validate` covers the variants built without a constructor.
     assert_eq!(Trajectory::Fixed(good).validate(), Ok(()));
@@ -563,5 +566,32 @@ fn validate_pose_rejects_nan_and_non_rotations() {
         },
     ] {
         assert!(bad.validate().is_err(), "{bad:?}");
+    }
+}
+
+#[test]
+fn a_huge_but_finite_normal_or_start_is_a_direction_not_an_overflow() {
+    // ‖[0, 0, 1e200]‖ overflows to infinity: the normal became 0 and the
+    // circle a line. Scaled first, it is +z, the same circle as [0, 0, 1].
+    let huge = circle_with(
+        0.1,
+        2.0,
+        Vector3::new(0.0, 0.0, 1e200),
+        Vector3::new(1e300, 0.0, 0.0),
+    );
+    let unit = circle_with(0.1, 2.0, Vector3::z(), Vector3::x());
+    let (huge, unit) = (
+        Trajectory::Circle(huge.unwrap()),
+        Trajectory::Circle(unit.unwrap()),
+    );
+    for t in [0.0, 0.3, 0.5, 1.7] {
+        let (a, _) = huge.at(t);
+        let (b, _) = unit.at(t);
+        assert!((a.translation - b.translation).norm() < 1e-15, "t = {t}");
+        let centre = Vector3::new(0.5, 0.0, 1.0);
+        assert!(
+            ((a.translation - centre).norm() - 0.1).abs() < 1e-15,
+            "on the circle"
+        );
     }
 }
