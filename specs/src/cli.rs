@@ -84,8 +84,9 @@ enum Command {
         /// (a shipped robot comes with its own base).
         #[arg(long, requires = "urdf", conflicts_with = "robot")]
         mobile_base: bool,
-        /// A JSON object {"joint_name": value, ...}; joints not named are 0.
-        #[arg(long)]
+        /// A JSON file holding one object {"joint_name": value, ...}; joints
+        /// not named are 0.
+        #[arg(long, value_name = "FILE")]
         config: Option<PathBuf>,
         /// Comma-separated frames to print (default: every link).
         #[arg(long, value_delimiter = ',')]
@@ -163,10 +164,15 @@ fn seconds(text: &str) -> Result<std::time::Duration, String> {
     let s: f64 = text
         .parse()
         .map_err(|_| format!("`{text}` is not a number of seconds"))?;
+    if !(s.is_finite() && s > 0.0) {
+        return Err(format!(
+            "a time limit is a finite number of seconds > 0, got {text}"
+        ));
+    }
+    // Durations count whole nanoseconds: a shorter limit is 1 ns, not 0.
     std::time::Duration::try_from_secs_f64(s)
-        .ok()
-        .filter(|d| !d.is_zero())
-        .ok_or_else(|| format!("a time limit is a finite number of seconds > 0, got {text}"))
+        .map(|d| d.max(std::time::Duration::from_nanos(1)))
+        .map_err(|_| format!("a time limit of {text} s is longer than a duration can be"))
 }
 
 /// A backend named on the command line, built into this program.
@@ -499,4 +505,28 @@ fn read_config(path: &PathBuf) -> Result<HashMap<String, f64>, String> {
             )
         })?;
     Ok(config.into_iter().collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Duration;
+
+    #[test]
+    fn a_time_limit_below_a_nanosecond_is_one_nanosecond_and_nonsense_is_refused() {
+        assert_eq!(seconds("1e-300"), Ok(Duration::from_nanos(1)));
+        assert_eq!(seconds("0.25"), Ok(Duration::from_millis(250)));
+        for bad in ["0", "-1", "inf", "NaN"] {
+            assert!(
+                seconds(bad)
+                    .unwrap_err()
+                    .contains("finite number of seconds > 0"),
+                "{bad}"
+            );
+        }
+        assert!(seconds("1e300")
+            .unwrap_err()
+            .contains("longer than a duration can be"));
+        assert!(seconds("soon").unwrap_err().contains("not a number"));
+    }
 }
