@@ -280,12 +280,31 @@ fn apply_override(spec: Spec, assignment: &str) -> Result<Spec, OverrideError> {
     let (path, value_text) = assignment
         .split_once('=')
         .ok_or(("expected PATH=VALUE".to_string(), None))?;
-    let value: ron::Value = ron::from_str(value_text).map_err(|e| {
-        (
-            format!("`{value_text}` is not a RON value: {}", e.code),
-            None,
-        )
-    })?;
+    // A kind written as in the file, `Name` or `Name(...)`: RON's values
+    // drop the name, so it is kept here, as serde's tag of the variant.
+    // (`Some(x)` and `None` are RON's options, which it reads itself.)
+    if let Some((name, inner)) =
+        variant_text(value_text).filter(|(name, _)| !matches!(*name, "Some" | "None"))
+    {
+        let json = match inner {
+            None => serde_json::Value::String(name.to_string()),
+            Some(inner) => {
+                let fields = parse_value(inner)?;
+                let fields = match serde_json::to_value(&fields)
+                    .map_err(|e| (e.to_string(), None))?
+                {
+                    // `Name()`: every field at its default; `Name(x)`: a newtype.
+                    serde_json::Value::Null => serde_json::json!({}),
+                    serde_json::Value::Array(items) if items.is_empty() => serde_json::json!({}),
+                    serde_json::Value::Array(mut items) if items.len() == 1 => items.remove(0),
+                    other => other,
+                };
+                serde_json::json!({ name: fields })
+            }
+        };
+        return replace_at(spec, path, json);
+    }
+    let value = parse_value(value_text)?;
     // RON reads a bare word as `()`, which would clear an optional field.
     if value == ron::Value::Unit && value_text.trim() != "()" {
         return Err((
@@ -295,21 +314,59 @@ fn apply_override(spec: Spec, assignment: &str) -> Result<Spec, OverrideError> {
             )),
         ));
     }
-    // JSON, the overrides' go-between, has no NaN or infinity.
+    let value = serde_json::to_value(value).map_err(|e| (e.to_string(), None))?;
+    replace_at(spec, path, value)
+}
+
+/// `text` as a RON value, or why not (JSON, the overrides' go-between,
+/// has no NaN or infinity).
+fn parse_value(text: &str) -> Result<ron::Value, OverrideError> {
+    let value: ron::Value = ron::from_str(text)
+        .map_err(|e| (format!("`{text}` is not a RON value: {}", e.code), None))?;
     if let Some(x) = non_finite(&value) {
         return Err((
             format!("`{x}` is not a finite number"),
             Some("every number in a spec must be finite".into()),
         ));
     }
-    let value = serde_json::to_value(value).map_err(|e| (e.to_string(), None))?;
+    Ok(value)
+}
+
+/// `Name` or `Name(...)` (a capitalised identifier, as a spec writes a
+/// kind): the name and what is in the parentheses, with them.
+fn variant_text(text: &str) -> Option<(&str, Option<&str>)> {
+    let text = text.trim();
+    let end = text
+        .find(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
+        .unwrap_or(text.len());
+    let (name, rest) = text.split_at(end);
+    if !name.starts_with(|c: char| c.is_ascii_uppercase()) {
+        return None;
+    }
+    let rest = rest.trim_start();
+    if rest.is_empty() {
+        Some((name, None))
+    } else if rest.starts_with('(') && rest.ends_with(')') {
+        Some((name, Some(rest)))
+    } else {
+        None
+    }
+}
+
+/// `spec` with the value at `path` replaced by `value`.
+fn replace_at(spec: Spec, path: &str, value: serde_json::Value) -> Result<Spec, OverrideError> {
     let mut tree = serde_json::to_value(&spec).map_err(|e| (e.to_string(), None))?;
     let mut at = &mut tree;
     for key in path.split('.') {
         at = step(at, key)?;
     }
     *at = value;
-    serde_json::from_value(tree).map_err(|e| (format!("the new value does not fit: {e}"), None))
+    serde_json::from_value(tree).map_err(|e| {
+        (
+            format!("the new value does not fit: {e}"),
+            Some("write it as in a spec file: a kind as `Name(field: value, ...)`".into()),
+        )
+    })
 }
 
 /// The first NaN or infinity in `value`, lists and maps included.

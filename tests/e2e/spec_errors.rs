@@ -600,3 +600,54 @@ fn a_task_s_error_is_located_at_the_task_not_at_an_alias_of_its_name() {
     let row = text.lines().nth(line - 1).unwrap();
     assert!(row.contains("(name: \"tool\""), "line {line} is `{row}`");
 }
+
+#[test]
+fn set_takes_a_kind_written_as_in_the_file() {
+    use qpstack_specs::load::load_spec;
+    use qpstack_specs::spec::{InterpolationSpec, TaskKind};
+    let spec = |name: &str| format!("{}/../specs/{name}.ron", env!("CARGO_MANIFEST_DIR"));
+    let waypoints = spec("ur5e_waypoints");
+    let tool = |s: &qpstack_specs::spec::Spec| s.stages[0].tasks[0].clone();
+    for (value, cubic) in [("Linear", false), ("Cubic", true)] {
+        let set = [format!(
+            "stages.arm.tasks.tool.kind.target.interpolation={value}"
+        )];
+        let loaded = load_spec(waypoints.as_ref(), &set).unwrap();
+        let TaskKind::Track { target, .. } = tool(&loaded.spec).kind else {
+            panic!("a Track")
+        };
+        assert_eq!(
+            target.interpolation == InterpolationSpec::Cubic,
+            cubic,
+            "{value}"
+        );
+    }
+    let circle = spec("ur5e_circle");
+    let set = ["stages.arm.tasks.joint_limits.kind=Posture(reference: [0, 0, 0, 0, 0, 0])".into()];
+    let loaded = load_spec(circle.as_ref(), &set).unwrap();
+    assert_eq!(
+        loaded.spec.stages[0].tasks[1].kind,
+        TaskKind::Posture {
+            reference: Some(vec![0.0; 6])
+        }
+    );
+    // `Posture()`: every field at its default.
+    let set = ["stages.arm.tasks.joint_limits.kind=Posture()".into()];
+    let loaded = load_spec(circle.as_ref(), &set).unwrap();
+    assert_eq!(
+        loaded.spec.stages[0].tasks[1].kind,
+        TaskKind::Posture { reference: None }
+    );
+    // RON's own options are still options; a misspelt kind names the valid ones.
+    let set = ["stages.arm.tasks.tool.weight=Some(5)".into()];
+    assert_eq!(
+        load_spec(circle.as_ref(), &set).unwrap().spec.stages[0].tasks[0].weight,
+        Some(5.0)
+    );
+    let set = ["stages.arm.tasks.tool.kind.target.interpolation=Cubik".into()];
+    let err = load_spec(waypoints.as_ref(), &set).unwrap_err().to_string();
+    assert!(
+        err.contains("unknown variant `Cubik`, expected `Linear` or `Cubic`"),
+        "{err}"
+    );
+}
