@@ -75,23 +75,41 @@ fn controller_error(e: &RustError) -> PyErr {
 /// A Python task's failure as the exception to raise: `ValueError` for a
 /// wrong shape or dtype, else `ControllerError`; the exception the callable
 /// raised, if any, is its `__cause__` (with its traceback).
+///
+/// A `KeyboardInterrupt` or `SystemExit` (a `BaseException` that is no
+/// `Exception`) is raised as itself: Ctrl-C or `sys.exit()` inside a task
+/// must end the caller's loop, not become an error it catches and goes on.
 fn task_failure(py: Python<'_>, failure: Failure, message: String) -> PyErr {
-    let err = if failure.shape {
-        PyValueError::new_err(message)
-    } else {
-        ControllerError::new_err(message)
-    };
-    err.set_cause(py, failure.cause);
-    err
+    match failure.cause {
+        Some(cause) if propagates(py, &cause) => cause,
+        cause => {
+            let err = if failure.shape {
+                PyValueError::new_err(message)
+            } else {
+                ControllerError::new_err(message)
+            };
+            err.set_cause(py, cause);
+            err
+        }
+    }
+}
+
+/// Whether `e` is a `BaseException` but no `Exception` (`KeyboardInterrupt`,
+/// `SystemExit`, `GeneratorExit`): raised as itself, never wrapped.
+fn propagates(py: Python<'_>, e: &PyErr) -> bool {
+    !e.is_instance_of::<pyo3::exceptions::PyException>(py)
 }
 
 /// A spec error, caused by the exception a task factory raised, if any.
 fn spec_failure(py: Python<'_>, e: RustSpecError, shared: &Shared) -> PyErr {
     let err = spec_error(py, &spec::relabel(e));
-    if let Some(cause) = shared.take().and_then(|f| f.cause) {
-        err.set_cause(py, Some(cause));
+    match shared.take().and_then(|f| f.cause) {
+        Some(cause) if propagates(py, &cause) => cause,
+        cause => {
+            err.set_cause(py, cause);
+            err
+        }
     }
-    err
 }
 
 /// The `tasks=` argument: `{name: factory}` or None.

@@ -144,6 +144,29 @@ def test_nan_value():
         c.step(c.initial_positions(), 0.0)
 
 
+@pytest.mark.parametrize("raised", [KeyboardInterrupt, SystemExit])
+def test_ctrl_c_and_exit_inside_a_task_are_raised_as_themselves(raised, tmp_path):
+    """Not a ControllerError, which a robot loop catches and goes on: the
+    loop must end. In `step`, in `run`, and from a factory."""
+
+    class Leaving(FrameDistance):
+        def value(self, ctx):
+            raise raised()
+
+    c = qpstack.Controller.from_spec(SPEC, tasks={"frame_distance": Leaving})
+    with pytest.raises(raised):
+        c.step(c.initial_positions(), 0.0)
+    with pytest.raises(raised):
+        qpstack.run(SPEC, out=tmp_path / "run", tasks={"frame_distance": Leaving},
+                    overrides=["scenario.duration=0.1"])
+
+    def leaving_factory(params):
+        raise raised()
+
+    with pytest.raises(raised):
+        qpstack.Controller.from_spec(SPEC, tasks={"frame_distance": leaving_factory})
+
+
 def test_error_then_recovery():
     """A failure belongs to its tick: the next good tick raises nothing."""
     state = {"fail": True}

@@ -91,10 +91,7 @@ pub fn parse_urdf(
     origin: &str,
     options: &UrdfOptions,
 ) -> Result<KinematicTree, UrdfError> {
-    let robot = urdf_rs::read_from_string(text).map_err(|e| UrdfError::Parse {
-        origin: origin.to_string(),
-        message: e.to_string(),
-    })?;
+    let robot = read_urdf(text, origin)?;
     let kin = |source| UrdfError::Kinematics {
         origin: origin.to_string(),
         source,
@@ -113,6 +110,62 @@ pub fn parse_urdf(
         tree = tree.lock_joint(name, *value).map_err(kin)?;
     }
     Ok(tree)
+}
+
+/// Elements nested deeper than this are refused before parsing: the XML
+/// reader recurses once per level, and 2·10⁵ levels overflowed the stack. A
+/// URDF nests a few levels (robot, link, visual, geometry, mesh).
+pub const MAX_XML_DEPTH: usize = 64;
+
+/// `text` read by urdf-rs, after checking its nesting depth.
+pub(crate) fn read_urdf(text: &str, origin: &str) -> Result<urdf_rs::Robot, UrdfError> {
+    let parse = |message: String| UrdfError::Parse {
+        origin: origin.to_string(),
+        message,
+    };
+    if let Some(line) = too_deep(text, MAX_XML_DEPTH) {
+        return Err(parse(format!(
+            "elements are nested more than {MAX_XML_DEPTH} deep (line {line})"
+        )));
+    }
+    urdf_rs::read_from_string(text).map_err(|e| parse(e.to_string()))
+}
+
+/// The line where elements first nest deeper than `limit`, if they do: a
+/// scan of the tags (`<x>` opens, `</x>` closes, `<x/>`, comments, `<?…?>`,
+/// `<!…>` and CDATA do neither), without recursion.
+fn too_deep(text: &str, limit: usize) -> Option<usize> {
+    let bytes = text.as_bytes();
+    let (mut depth, mut i) = (0usize, 0usize);
+    let skip_to = |from: usize, end: &str| {
+        text[from..]
+            .find(end)
+            .map_or(bytes.len(), |k| from + k + end.len())
+    };
+    while let Some(k) = text[i..].find('<') {
+        let at = i + k;
+        let rest = &text[at..];
+        i = if rest.starts_with("<!--") {
+            skip_to(at, "-->")
+        } else if rest.starts_with("<![CDATA[") {
+            skip_to(at, "]]>")
+        } else if rest.starts_with("<?") || rest.starts_with("<!") {
+            skip_to(at, ">")
+        } else if rest.starts_with("</") {
+            depth = depth.saturating_sub(1);
+            skip_to(at, ">")
+        } else {
+            let end = skip_to(at, ">");
+            if !text[..end].ends_with("/>") {
+                depth += 1;
+                if depth > limit {
+                    return Some(text[..at].matches('\n').count() + 1);
+                }
+            }
+            end
+        };
+    }
+    None
 }
 
 fn joint_spec(j: &urdf_rs::Joint, origin: &str) -> Result<JointSpec, UrdfError> {

@@ -42,10 +42,7 @@ pub fn parse_urdf_collision(
     tree: &KinematicTree,
 ) -> Result<UrdfCollision, UrdfError> {
     use urdf_rs::Geometry;
-    let robot = urdf_rs::read_from_string(text).map_err(|e| UrdfError::Parse {
-        origin: origin.to_string(),
-        message: e.to_string(),
-    })?;
+    let robot = crate::urdf::read_urdf(text, origin)?;
     let mut out = UrdfCollision {
         bodies: Vec::new(),
         skipped: Vec::new(),

@@ -338,3 +338,24 @@ fn a_hundred_thousand_joint_chain_loads_and_its_far_end_jacobians_match_finite_d
         assert!(result.is_ok(), "{result:?}");
     }
 }
+
+#[test]
+fn a_urdf_nested_too_deep_is_refused_not_a_stack_overflow() {
+    let deep = format!(
+        "<robot name=\"x\"><link name=\"a\"/>{}{}</robot>",
+        "<g>".repeat(200_000),
+        "</g>".repeat(200_000)
+    );
+    let err = qpstack_robots::parse_urdf(&deep, "deep", &Default::default())
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("nested more than 64 deep"), "{err}");
+    // Comments, declarations, CDATA and empty elements open nothing.
+    let shallow = format!(
+        "<?xml version=\"1.0\"?><!DOCTYPE robot><robot name=\"x\">{}<!-- <a><a> -->\
+         <![CDATA[<b><b>]]><link name=\"a\"/></robot>",
+        "<material name=\"m\"/>".repeat(100)
+    );
+    let tree = qpstack_robots::parse_urdf(&shallow, "shallow", &Default::default()).unwrap();
+    assert_eq!(tree.links().len(), 1);
+}
