@@ -227,8 +227,19 @@ fn matrix(obj: &Bound<'_, PyAny>, what: &str, shape: [Option<usize>; 2]) -> PyRe
     Ok(DMatrix::from_row_slice(s[0], s[1], &v))
 }
 
-/// A spec value as RON text: numbers, booleans, strings (quoted), lists and dicts.
+/// A spec value as RON text: numbers, booleans, strings (quoted), lists and
+/// dicts, nested at most [`spec::MAX_DEPTH`] deep.
 fn ron_value(v: &Bound<'_, PyAny>) -> PyResult<String> {
+    ron_value_at(v, 0)
+}
+
+fn ron_value_at(v: &Bound<'_, PyAny>, depth: usize) -> PyResult<String> {
+    if depth > spec::MAX_DEPTH {
+        return Err(PyValueError::new_err(format!(
+            "an override value nested more than {} deep",
+            spec::MAX_DEPTH
+        )));
+    }
     if v.is_instance_of::<PyBool>() {
         return Ok(if v.extract::<bool>()? {
             "true"
@@ -238,7 +249,11 @@ fn ron_value(v: &Bound<'_, PyAny>) -> PyResult<String> {
         .into());
     }
     if v.is_instance_of::<PyInt>() {
-        return Ok(v.extract::<i64>()?.to_string());
+        // Beyond i64 an int is a number all the same (10**30 as 1e30).
+        return Ok(match v.extract::<i64>() {
+            Ok(i) => i.to_string(),
+            Err(_) => format!("{:?}", v.extract::<f64>()?),
+        });
     }
     if v.is_instance_of::<PyFloat>() {
         // `{:?}` keeps a decimal point (50.0) and every digit.
@@ -248,13 +263,22 @@ fn ron_value(v: &Bound<'_, PyAny>) -> PyResult<String> {
         return Ok(format!("{:?}", v.extract::<String>()?));
     }
     if v.is_instance_of::<PyList>() || v.is_instance_of::<PyTuple>() {
-        let items: PyResult<Vec<String>> = v.try_iter()?.map(|i| ron_value(&i?)).collect();
+        let items: PyResult<Vec<String>> = v
+            .try_iter()?
+            .map(|i| ron_value_at(&i?, depth + 1))
+            .collect();
         return Ok(format!("[{}]", items?.join(", ")));
     }
     if let Ok(d) = v.downcast::<PyDict>() {
         let items: PyResult<Vec<String>> = d
             .iter()
-            .map(|(k, v)| Ok(format!("{}: {}", ron_value(&k)?, ron_value(&v)?)))
+            .map(|(k, v)| {
+                Ok(format!(
+                    "{}: {}",
+                    ron_value_at(&k, depth + 1)?,
+                    ron_value_at(&v, depth + 1)?
+                ))
+            })
             .collect();
         return Ok(format!("{{{}}}", items?.join(", ")));
     }

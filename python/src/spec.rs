@@ -41,8 +41,48 @@ fn dotted(path: &serde_path_to_error::Path) -> String {
     parts.join(".")
 }
 
+/// The deepest a spec dict may nest: a spec nests a few levels (stages,
+/// tasks, kinds, params), and the reader recurses once per level (a dict
+/// nested 10⁵ deep overflowed the stack and crashed the interpreter).
+pub(crate) const MAX_DEPTH: usize = 64;
+
+/// Where `obj` nests deeper than `MAX_DEPTH - depth`, if it does, as a dict
+/// path; a walk that stops at the limit, so it cannot overflow itself (a
+/// list that holds itself is deep too).
+fn too_deep(obj: &Bound<'_, PyAny>, depth: usize) -> Option<String> {
+    use pyo3::types::{PyDict, PyList, PyTuple};
+    if depth > MAX_DEPTH {
+        return Some(String::new());
+    }
+    let below = |key: String, v: &Bound<'_, PyAny>| {
+        too_deep(v, depth + 1).map(|rest| {
+            if rest.is_empty() {
+                key
+            } else {
+                format!("{key}.{rest}")
+            }
+        })
+    };
+    if let Ok(d) = obj.downcast::<PyDict>() {
+        return d.iter().find_map(|(k, v)| below(k.to_string(), &v));
+    }
+    if obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>() {
+        return obj
+            .try_iter()
+            .ok()?
+            .enumerate()
+            .find_map(|(i, v)| below(i.to_string(), &v.ok()?));
+    }
+    None
+}
+
 /// The dict `obj` read as a spec.
 pub(crate) fn spec_from_dict(obj: &Bound<'_, PyAny>) -> Result<Spec, SpecError> {
+    if let Some(at) = too_deep(obj, 0) {
+        return Err(plain(format!(
+            "{at}: the dict is nested more than {MAX_DEPTH} deep"
+        )));
+    }
     let mut de = pythonize::Depythonizer::from_object(obj);
     serde_path_to_error::deserialize(&mut de).map_err(|e| {
         let at = dotted(e.path());

@@ -22,6 +22,11 @@ use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
+/// The most rows a Python task may have: far beyond any task's, and refused
+/// before anything of that size is allocated (a `dim` of 2⁶² aborted the
+/// interpreter).
+pub(crate) const MAX_DIM: usize = 100_000;
+
 /// The first failure of a Python task since [`Shared::clear`].
 pub(crate) struct Failure {
     /// The `TaskError`'s message.
@@ -313,7 +318,11 @@ fn make(
         let dim = attr("dim")?
             .ok_or_else(|| format!("python task `{name}`: the factory's task has no `dim`"))?
             .extract::<usize>()
-            .map_err(|_| format!("python task `{name}`: `dim` must be a non-negative int"))?;
+            .ok()
+            .filter(|&d| d <= MAX_DIM)
+            .ok_or_else(|| {
+                format!("python task `{name}`: `dim` must be an int from 0 to {MAX_DIM}")
+            })?;
         let missing = || format!("python task `{name}`: a required callable is missing");
         let value = callable("value", true)?.ok_or_else(missing)?;
         let gradient = callable("gradient", true)?.ok_or_else(missing)?;

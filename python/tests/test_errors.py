@@ -114,3 +114,40 @@ def test_run_replaces_nothing_of_the_users(tmp_path):
             qpstack.run(SPECS / "ur5e_circle.ron", out=target, overrides=["scenario.duration=0.1"])
     assert mine.read_text() == "mine"
     assert [p.name for p in own.iterdir()] == ["notes.txt"]
+
+
+def test_nesting_sizes_and_big_ints_from_python_are_errors_not_crashes():
+    """A dict nested 10⁵ deep overflowed the reader's stack; a `dim` of 2⁶²
+    aborted the interpreter; 10**30 raised a bare OverflowError."""
+    deep = {}
+    at = deep
+    for _ in range(100_000):
+        at["a"] = {}
+        at = at["a"]
+    with pytest.raises(qpstack.SpecError, match="nested more than 64 deep"):
+        qpstack.Controller.from_dict(deep)
+    spec = qpstack.spec_dict(SPECS / "ur5e_circle.ron")
+    inner = spec
+    for _ in range(100):
+        inner = [inner]
+    with pytest.raises(ValueError, match="nested more than 64 deep"):
+        qpstack.Controller.from_spec(SPECS / "ur5e_circle.ron", overrides={"frames": inner})
+    with pytest.raises(qpstack.SpecError, match="more than the 10000000 a run may have"):
+        qpstack.run(SPECS / "ur5e_circle.ron", overrides={"scenario.duration": 10**30})
+
+    class Huge:
+        dim = 2**62
+        frames = []
+
+        def __init__(self, params):
+            pass
+
+        def value(self, ctx):
+            return np.zeros(1)
+
+        def gradient(self, ctx):
+            return np.zeros((1, 1))
+
+    from conftest import EXAMPLES
+    with pytest.raises(qpstack.SpecError, match=r"`dim` must be an int from 0 to 100000"):
+        qpstack.Controller.from_spec(EXAMPLES / "custom_task.ron", tasks={"frame_distance": Huge})
