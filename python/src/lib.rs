@@ -24,7 +24,7 @@ use qpstack_specs::runner::{run as run_spec, RunError, RunOptions};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{mpsc, Arc};
+use std::sync::{mpsc, Arc, Mutex, PoisonError};
 use std::time::Duration;
 use task::{Failure, Shared};
 
@@ -326,9 +326,12 @@ fn json_to_py(py: Python<'_>, json: &str) -> PyResult<PyObject> {
 
 /// The controller of a spec, driven tick by tick from Python: hand it the
 /// measured joint positions and the time, get the joint-velocity command.
-#[pyclass(module = "qpstack", unsendable)]
+/// Usable from any thread, one call at a time (a Mutex makes it `Sync`, as
+/// a Python object shared between threads must be; `&mut self` calls take
+/// it without locking, pyo3 already holds them exclusive).
+#[pyclass(module = "qpstack")]
 struct Controller {
-    inner: RustController,
+    inner: Mutex<RustController>,
     handles: HashMap<String, TaskHandle>,
     /// Where its Python tasks leave their failures.
     shared: Arc<Shared>,
@@ -346,7 +349,7 @@ impl Controller {
             .map_err(|e| spec_failure(py, e, &shared))?;
         shared.clear();
         Ok(Self {
-            inner,
+            inner: Mutex::new(inner),
             handles: HashMap::new(),
             shared,
         })
@@ -411,7 +414,8 @@ impl Controller {
         t: f64,
         wrench: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let n = self.inner.world().robot_columns().len();
+        let inner = exclusive(&mut self.inner);
+        let n = inner.world().robot_columns().len();
         let q = vector(q, "q", Some(n))?;
         let wrench = match wrench {
             Some(w) if !w.is_none() => {
@@ -420,20 +424,19 @@ impl Controller {
             _ => None,
         };
         self.shared.clear();
-        let tick =
-            self.inner
-                .step(&q, t, wrench.as_ref())
-                .map_err(|e| match self.shared.take() {
-                    Some(f) => task_failure(py, f, e.to_string()),
-                    None => controller_error(&e),
-                })?;
+        let tick = inner
+            .step(&q, t, wrench.as_ref())
+            .map_err(|e| match self.shared.take() {
+                Some(f) => task_failure(py, f, e.to_string()),
+                None => controller_error(&e),
+            })?;
         let out = PyDict::new(py);
         out.set_item(
             "joint_velocities",
             PyArray1::from_slice(py, tick.joint_velocities().as_slice()),
         )?;
         let chains = PyDict::new(py);
-        let world = self.inner.world();
+        let world = inner.world();
         for id in world.chain_ids() {
             let name = world
                 .chain(id)
@@ -441,8 +444,7 @@ impl Controller {
                 .chain
                 .name()
                 .to_string();
-            let v = self
-                .inner
+            let v = inner
                 .chain_velocities(&tick, id)
                 .map_err(|e| controller_error(&e))?;
             chains.set_item(name, PyArray1::from_slice(py, v.as_slice()))?;
@@ -474,6 +476,7 @@ impl Controller {
         pose: &Bound<'_, PyAny>,
         twist: &Bound<'_, PyAny>,
     ) -> PyResult<()> {
+        let inner = exclusive(&mut self.inner);
         let pose = if pose.is_instance_of::<PyTuple>() {
             let (p, r): (Bound<'_, PyAny>, Bound<'_, PyAny>) = pose.extract()?;
             let p = vector(&p, "pose position", Some(3))?;
@@ -498,30 +501,33 @@ impl Controller {
         let handle = match self.handles.get(task) {
             Some(h) => *h,
             None => {
-                let h = self.inner.target(task).map_err(|e| controller_error(&e))?;
+                let h = inner.target(task).map_err(|e| controller_error(&e))?;
                 self.handles.insert(task.to_string(), h);
                 h
             }
         };
-        self.inner
+        inner
             .set_target(handle, &Pose::new(rotation, pose.0), &twist)
             .map_err(|e| controller_error(&e))
     }
 
     /// Zero velocity for every joint: what to send when a tick fails.
     fn stop_command<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, self.inner.stop_command().as_slice())
+        let inner = self.inner.lock().unwrap_or_else(PoisonError::into_inner);
+        PyArray1::from_slice(py, inner.stop_command().as_slice())
     }
 
     /// The spec's initial joint positions.
     fn initial_positions<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, self.inner.initial_positions().as_slice())
+        let inner = self.inner.lock().unwrap_or_else(PoisonError::into_inner);
+        PyArray1::from_slice(py, inner.initial_positions().as_slice())
     }
 
     /// The world pose (4×4 homogeneous) of the robot link `link` as of the
     /// last tick (the initial configuration before the first).
     fn frame_pose<'py>(&self, py: Python<'py>, link: &str) -> PyResult<Bound<'py, PyAny>> {
-        let state = &self.inner.world().state;
+        let inner = self.inner.lock().unwrap_or_else(PoisonError::into_inner);
+        let state = &inner.world().state;
         let id = state
             .tree()
             .link(link)
@@ -541,14 +547,16 @@ impl Controller {
     /// The robot's joint names, in `q` order.
     #[getter]
     fn joint_names(&self) -> Vec<String> {
-        let w = self.inner.world();
+        let inner = self.inner.lock().unwrap_or_else(PoisonError::into_inner);
+        let w = inner.world();
         w.robot_columns().map(|c| w.column_name(c)).collect()
     }
 
     /// Every task as `"stage/task"`, in stack order.
     #[getter]
     fn task_names(&self) -> Vec<String> {
-        self.inner
+        let inner = self.inner.lock().unwrap_or_else(PoisonError::into_inner);
+        inner
             .stack()
             .stages()
             .iter()
@@ -563,14 +571,23 @@ impl Controller {
     /// The QP backend's name.
     #[getter]
     fn backend(&self) -> &'static str {
-        self.inner.backend_name()
+        let inner = self.inner.lock().unwrap_or_else(PoisonError::into_inner);
+        inner.backend_name()
     }
 
     /// Solves every stage with the backend `name` from the next tick on.
     fn set_backend(&mut self, name: &str) -> PyResult<()> {
+        let inner = exclusive(&mut self.inner);
         let b = backend(name)?;
-        self.inner.set_backend(b).map_err(|e| controller_error(&e))
+        inner.set_backend(b).map_err(|e| controller_error(&e))
     }
+}
+
+/// The controller of a `&mut self` call: pyo3 holds the call exclusive, so
+/// no lock is needed (a poisoned one is taken over: the controller is in
+/// the state its last call left, as after any error).
+fn exclusive(m: &mut Mutex<RustController>) -> &mut RustController {
+    m.get_mut().unwrap_or_else(PoisonError::into_inner)
 }
 
 /// The errors `run` can end with, carried out of the GIL-free section.

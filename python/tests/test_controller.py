@@ -126,3 +126,27 @@ def test_overrides_dict():
         SPECS / "ur5e_circle.ron", overrides={"stages.arm.tasks.tool.weight": 50.0}
     )
     c.step(c.initial_positions(), 0.0)
+
+
+def test_a_controller_works_from_another_thread():
+    """Made in one thread, stepped in another (it raised a Rust panic):
+    one call at a time, from any thread."""
+    import threading
+    c = qpstack.Controller.from_spec(SPECS / "ur5e_circle.ron")
+    q = c.initial_positions()
+    out = {}
+
+    def drive():
+        try:
+            out["v"] = c.step(q, 0.0)["joint_velocities"]
+            out["names"] = c.joint_names
+        except BaseException as e:  # noqa: BLE001 - reported below
+            out["error"] = e
+
+    t = threading.Thread(target=drive)
+    t.start()
+    t.join(timeout=60)
+    assert "error" not in out, out.get("error")
+    assert out["v"].shape == (6,) and np.all(np.isfinite(out["v"]))
+    assert len(out["names"]) == 6
+    c.step(q, 0.01)  # and back on this thread
