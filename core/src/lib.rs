@@ -42,7 +42,7 @@ pub use qp::{QpData, QpError, QpProblem, QpSolution, QpSolver, QpStatus, SolveEr
 pub use spatial::{Pose, Twist, Wrench};
 pub use stage::{
     Constraint, LevelQp, Linearised, Stack, StackResult, Stage, StageError, StageQp, StageResult,
-    TaskReport, DEFAULT_DAMPING,
+    TaskReport, DEFAULT_DAMPING, LARGEST_ENTRY,
 };
 pub use state::KinematicState;
 pub use task::{Context, Inputs, Objective, Task, TaskError};

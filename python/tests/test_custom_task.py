@@ -167,6 +167,19 @@ def test_ctrl_c_and_exit_inside_a_task_are_raised_as_themselves(raised, tmp_path
         qpstack.Controller.from_spec(SPEC, tasks={"frame_distance": leaving_factory})
 
 
+def test_a_gradient_too_large_to_square_names_the_task():
+    """1e300 is finite, but its square is not: the level's P was infinite,
+    and the error said "P[0] is inf"."""
+
+    class Huge(FrameDistance):
+        def gradient(self, ctx):
+            return super().gradient(ctx) * 1e300
+
+    c = qpstack.Controller.from_spec(SPEC, tasks={"frame_distance": Huge})
+    with pytest.raises(qpstack.ControllerError, match="task `squeeze`: its gradient has an entry of"):
+        c.step(c.initial_positions(), 0.0)
+
+
 def test_error_then_recovery():
     """A failure belongs to its tick: the next good tick raises nothing."""
     state = {"fail": True}

@@ -505,6 +505,51 @@ fn bad_layouts_and_nan_tasks_are_errors() {
     );
 }
 
+/// A task whose gradient is finite but too large to square.
+struct Huge;
+
+impl Task for Huge {
+    fn dim(&self) -> usize {
+        1
+    }
+    fn value(&self, _: &Context, out: &mut DVector<f64>) -> Result<(), TaskError> {
+        out[0] = 1.0;
+        Ok(())
+    }
+    fn gradient(&self, _: &Context, out: &mut DMatrix<f64>) -> Result<(), TaskError> {
+        out[(0, 1)] = 1e300;
+        Ok(())
+    }
+}
+
+#[test]
+fn a_gradient_too_large_to_square_names_its_task() {
+    // It made the level's P infinite: "P[0] is inf", naming nothing.
+    let w = common::pr2_world(0);
+    let base = group(&w, "base", 0..3);
+    let mut s = Stage::new("s", &w, &[Variables::Joints(base)]).unwrap();
+    s.add_constraint(Constraint::new(
+        "huge",
+        Box::new(Huge),
+        rule(Relation::Equal, 1.0, Some(1.0)),
+    ))
+    .unwrap();
+    let inputs = Inputs::at(0.0);
+    let ctx = Context {
+        world: &w,
+        inputs: &inputs,
+    };
+    let err = s
+        .solve(&ctx, &DVector::zeros(w.width()), clarabel().as_mut())
+        .unwrap_err();
+    assert!(
+        matches!(&err, StageError::TooLarge { task, what: "gradient", value, .. }
+            if task == "huge" && *value == 1e300),
+        "{err}"
+    );
+    assert!(err.to_string().contains("would overflow"), "{err}");
+}
+
 #[test]
 fn a_second_task_of_the_same_name_is_refused() {
     let w = common::pr2_world(0);

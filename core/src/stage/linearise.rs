@@ -4,7 +4,7 @@
 //! velocities of columns outside the stage (solved by earlier stages) moved
 //! to the bounds.
 
-use super::{Constraint, StageError};
+use super::{Constraint, StageError, LARGEST_ENTRY};
 use crate::constraint::Relation;
 use crate::task::Context;
 use nalgebra::{DMatrix, DVector};
@@ -165,24 +165,35 @@ pub(super) fn linearise(
     let task = &c.task;
     task.evaluate(ctx, &mut lin.value, full, dt).map_err(err)?;
     let (entries, outside) = (full.as_slice(), bufs.outside.as_slice());
+    // Every number the task gave within ±LARGEST_ENTRY (NaN fails too).
+    let refuse = |what: &'static str, value: f64| {
+        if value.is_finite() {
+            StageError::TooLarge {
+                stage: stage.to_string(),
+                task: name.to_string(),
+                what,
+                value,
+            }
+        } else {
+            StageError::NonFinite {
+                stage: stage.to_string(),
+                task: name.to_string(),
+                what,
+            }
+        }
+    };
+    let within = |v: &f64| v.abs() <= LARGEST_ENTRY;
+    if let Some(&g) = entries.iter().find(|g| !within(g)) {
+        return Err(refuse("gradient", g));
+    }
     for r in 0..dim {
-        // Known velocities of columns outside the stage move right; a
-        // non-finite gradient entry anywhere makes `shift` non-finite
-        // (∞ · 0 is NaN), so the row's checks cover the whole gradient.
+        // Known velocities of columns outside the stage move right.
         // Row r of the column-major gradient: every dim-th entry from r.
         let row = entries.iter().skip(r).step_by(dim);
         let shift: f64 = row.zip(outside).map(|(g, k)| g * k).sum();
-        for (what, ok) in [
-            ("value", lin.value[r].is_finite()),
-            ("gradient", shift.is_finite()),
-            ("time derivative", dt[r].is_finite()),
-        ] {
-            if !ok {
-                return Err(StageError::NonFinite {
-                    stage: stage.to_string(),
-                    task: name.to_string(),
-                    what,
-                });
+        for (what, v) in [("value", lin.value[r]), ("time derivative", dt[r])] {
+            if !within(&v) {
+                return Err(refuse(what, v));
             }
         }
         let (lo, hi) = c.rule.bounds(lin.value[r], c.desired[r], dt[r]);

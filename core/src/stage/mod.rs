@@ -112,6 +112,11 @@ impl Constraint {
     }
 }
 
+/// The largest magnitude of a task's value, gradient or time derivative:
+/// far beyond any physical task's, and small enough that the level's cost,
+/// squares times weights, stays finite.
+pub const LARGEST_ENTRY: f64 = 1e100;
+
 /// What went wrong in a stage.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum StageError {
@@ -134,6 +139,22 @@ pub enum StageError {
         task: String,
         /// Value, gradient or time derivative.
         what: &'static str,
+    },
+    /// A task produced a number so large that the level's cost (its
+    /// squares, times the weights) would overflow.
+    #[error(
+        "stage `{stage}`, task `{task}`: its {what} has an entry of {value:e}, beyond the \
+         {LARGEST_ENTRY:e} a task may give (its square would overflow the QP)"
+    )]
+    TooLarge {
+        /// The stage.
+        stage: String,
+        /// The task.
+        task: String,
+        /// Value, gradient or time derivative.
+        what: &'static str,
+        /// The entry.
+        value: f64,
     },
     /// A desired value of the wrong length or not finite.
     #[error("task `{task}`: desired value must be {expected} finite numbers, got {found}")]
