@@ -758,8 +758,20 @@ fn kinematics(
     frames: Option<Vec<String>>,
     mobile_base: bool,
 ) -> PyResult<PyObject> {
+    // As the command line: one model, and `mobile_base` only with a URDF
+    // (a shipped robot comes with its own base).
     let tree = match (robot, urdf) {
-        (Some(name), _) => qpstack_robots::by_name(name),
+        (Some(_), Some(_)) => {
+            return Err(PyValueError::new_err(
+                "give robot=NAME or urdf=PATH, not both",
+            ))
+        }
+        (Some(_), None) if mobile_base => {
+            return Err(PyValueError::new_err(
+                "mobile_base=True goes with urdf=PATH: a shipped robot comes with its own base",
+            ))
+        }
+        (Some(name), None) => qpstack_robots::by_name(name),
         (None, Some(path)) => qpstack_robots::load_urdf(
             &path,
             &qpstack_robots::UrdfOptions {

@@ -42,6 +42,18 @@ def test_kinematics_matches_cli(cli, tmp_path):
         qpstack.kinematics(robot="ur5e", frames=["nope"])
 
 
+def test_kinematics_refuses_what_the_cli_refuses(cli):
+    """Conflicting arguments were silently ignored here, refused there."""
+    urdf = SPECS.parent / "robots" / "ur5e" / "ur5e.urdf"
+    for args, cli_args, message in [
+        (dict(robot="ur5e", urdf=urdf), ["--robot", "ur5e", "--urdf", str(urdf)], "not both"),
+        (dict(robot="ur5e", mobile_base=True), ["--robot", "ur5e", "--mobile-base"], "mobile_base"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            qpstack.kinematics(**args)
+        assert subprocess.run([cli, "kinematics", *cli_args], capture_output=True).returncode == 2
+
+
 def test_run_summary_matches_cli(cli, tmp_path):
     out = tmp_path / "run"
     subprocess.run([cli, "run", str(SPECS / "ur5e_circle.ron"), "--set", "scenario.duration=1",
