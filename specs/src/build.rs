@@ -375,6 +375,51 @@ fn damper(loaded: &LoadedSpec, here: &str, kind: &TaskKind) -> Result<Option<Dam
         .map_err(|e| loaded.error(here, e.to_string(), None))
 }
 
+/// A hard collision task's pairs at least `d_s` apart at the start: a pair
+/// closer than that (adjacent shapes that cannot part, a world body inside
+/// the robot) makes every tick's QP infeasible, so it is refused here with
+/// the pair, its distance and what to change.
+fn clear_at_start(
+    loaded: &LoadedSpec,
+    here: &str,
+    t: &TaskSpec,
+    pairs: &[(&str, &str)],
+    proximities: &[qpstack_core::collision::Proximity],
+    damper: Damper,
+) -> Result<(), SpecError> {
+    if t.weight.is_some() {
+        return Ok(());
+    }
+    let d_s = damper.min_distance();
+    let closest = pairs
+        .iter()
+        .zip(proximities)
+        .filter(|(_, p)| !(p.distance >= d_s))
+        .min_by(|(_, a), (_, b)| a.distance.total_cmp(&b.distance));
+    match closest {
+        None => Ok(()),
+        Some(((a, b), p)) => Err(loaded.error(
+            here,
+            format!(
+                "task `{}`: the bodies of `{a}` and `{b}` are {:.4} m apart at the start{}, \
+                 closer than its min_distance {d_s} m: a hard row cannot hold there",
+                t.name,
+                p.distance,
+                if p.distance < 0.0 {
+                    " (overlapping)"
+                } else {
+                    ""
+                },
+            ),
+            Some(
+                "leave the pair out (`pairs` / `links`), lower `min_distance`, move the body, \
+                 or give the task a `weight`"
+                    .into(),
+            ),
+        )),
+    }
+}
+
 /// Each of `names` (of `what`s) once; the second of a pair is located.
 fn once<'a>(
     loaded: &LoadedSpec,
@@ -680,7 +725,14 @@ fn task(
                     lib::SelfCollision::with_pairs(tree, bodies, &indices, damper)
                 }
             };
-            Box::new(task.map_err(task_error)?)
+            let task = task.map_err(task_error)?;
+            let names = |&(i, j): &(usize, usize)| {
+                let b = task.bodies();
+                (tree.link_name(b[i].link), tree.link_name(b[j].link))
+            };
+            let pairs: Vec<_> = task.pairs().iter().map(names).collect();
+            clear_at_start(loaded, &here, t, &pairs, &task.proximities(world), damper)?;
+            Box::new(task)
         }
         TaskKind::Collision { links, .. } => {
             let tree = world.state.tree();
@@ -712,10 +764,19 @@ fn task(
                 return Err(none("world bodies (`collision: (world: [...])`)"));
             }
             let damper = damper(loaded, &here, &t.kind)?.ok_or_else(|| none("damper"))?;
-            Box::new(
-                lib::Collision::new(tree, robot, res.world_bodies.to_vec(), damper)
-                    .map_err(task_error)?,
-            )
+            let task = lib::Collision::new(tree, robot, res.world_bodies.to_vec(), damper)
+                .map_err(task_error)?;
+            let pairs: Vec<_> = task
+                .pairs()
+                .iter()
+                .map(|&(i, j)| {
+                    let link = tree.link_name(task.robot_bodies()[i].link);
+                    (link, format!("world body {}", j + 1))
+                })
+                .collect();
+            let pairs: Vec<(&str, &str)> = pairs.iter().map(|(a, b)| (*a, b.as_str())).collect();
+            clear_at_start(loaded, &here, t, &pairs, &task.proximities(world), damper)?;
+            Box::new(task)
         }
         TaskKind::JointLimits { soft } => Box::new(lib::PositionLimits::new(world, columns, *soft)),
         TaskKind::Posture { reference } => {

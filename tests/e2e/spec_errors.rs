@@ -651,3 +651,27 @@ fn set_takes_a_kind_written_as_in_the_file() {
         "{err}"
     );
 }
+
+#[test]
+fn a_hard_collision_pair_closer_than_min_distance_at_the_start_is_found_by_check() {
+    // It failed every tick with only "the QP is infeasible".
+    let err = check_broken_in(
+        "ur5e_box.ron",
+        "collision-start",
+        "position: [-0.49, -0.13, 0.25]",
+        "position: [0, 0, 0.1]",
+    );
+    assert!(
+        err.contains("task `box`: the bodies of `shoulder_link` and `world body 1` are")
+            && err.contains("(overlapping), closer than its min_distance 0.05 m"),
+        "{err}"
+    );
+    assert!(err.contains("leave the pair out"), "{err}");
+    let (line, _) = located(&err, "broken.ron");
+    let row = shipped("ur5e_box.ron")
+        .lines()
+        .nth(line - 1)
+        .unwrap()
+        .to_string();
+    assert!(row.contains("(name: \"box\""), "line {line} is `{row}`");
+}
