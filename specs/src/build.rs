@@ -394,7 +394,7 @@ fn clear_at_start(
     let closest = pairs
         .iter()
         .zip(proximities)
-        .filter(|(_, p)| !(p.distance >= d_s))
+        .filter(|(_, p)| p.distance < d_s || p.distance.is_nan())
         .min_by(|(_, a), (_, b)| a.distance.total_cmp(&b.distance));
     match closest {
         None => Ok(()),
