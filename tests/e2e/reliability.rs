@@ -381,3 +381,26 @@ fn every_shipped_spec_records_each_column_once() {
         assert!(columns.len() > 10, "{name}");
     }
 }
+
+#[test]
+fn a_tiny_acceleration_limit_is_solved_by_the_exact_backend() {
+    // 1e-9 rad/s² once failed most ticks as "too ill-conditioned".
+    let set = [
+        "stages.arm.acceleration_limits.max=1e-9".to_string(),
+        "scenario.duration=0.5".to_string(),
+    ];
+    let spec = crate::load("ur5e_box", &set);
+    let out = run(&spec, &Registry::new(), &RunOptions::default()).unwrap();
+    assert_eq!(
+        out.summary.failed_ticks, 0,
+        "{:?}",
+        out.summary.first_failure
+    );
+    assert_eq!(out.summary.degraded_ticks, 0);
+    // Held to the limit: the command hardly moves from rest.
+    let largest = out.summary.motion.as_ref().map(|m| m.max_acceleration);
+    assert!(
+        largest.is_some_and(|a| a <= 1e-9 * (1.0 + 1e-6)),
+        "{largest:?}"
+    );
+}
