@@ -270,6 +270,10 @@ fn explain(code: &ron::Error) -> (String, Option<String>) {
             ),
             Some(format!("add `{field}: ...`")),
         ),
+        ron::Error::ExceededRecursionLimit => (
+            "values nested too deep (more than 128 levels)".into(),
+            Some("a spec nests a few levels: flatten the value".into()),
+        ),
         other => (other.to_string(), None),
     }
 }

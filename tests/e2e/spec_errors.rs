@@ -675,3 +675,27 @@ fn a_hard_collision_pair_closer_than_min_distance_at_the_start_is_found_by_check
         .to_string();
     assert!(row.contains("(name: \"box\""), "line {line} is `{row}`");
 }
+
+#[test]
+fn a_value_nested_too_deep_is_an_error_in_the_spec_s_words() {
+    let deep = format!(
+        "params: (deep: {}{}, ",
+        "[".repeat(100_000),
+        "]".repeat(100_000)
+    );
+    let text = std::fs::read_to_string(format!(
+        "{}/../examples/custom_task.ron",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap()
+    .replacen("params: (", &deep, 1);
+    let path = scratch_dir("deep-ron").join("deep.ron");
+    std::fs::write(&path, text).unwrap();
+    let out = qpstack(&["check", path.to_str().unwrap()]);
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(
+        !out.success && err.contains("values nested too deep (more than 128 levels)"),
+        "{err}"
+    );
+    assert!(!err.contains("serde_stacker"), "{err}");
+}
