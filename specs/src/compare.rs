@@ -48,7 +48,7 @@ pub fn compare(
         crate::controller::Controller::from_spec(l, registry).map_err(|e| e.to_string())?;
         Scenario::new(l, "compare").map_err(|e| e.to_string())?;
     }
-    std::fs::create_dir_all(dir).map_err(|e| format!("cannot write {}: {e}", dir.display()))?;
+    crate::output::claim_folder(dir).map_err(|e| e.to_string())?;
     let mut runs: Vec<(String, RunOutput)> = Vec::new();
     for l in &loaded {
         let name = l.spec.name.clone();

@@ -156,6 +156,16 @@ impl Drop for RunFolder {
     }
 }
 
+/// Makes `dir` the folder of a command that writes several outputs into it
+/// (`compare`): it must be missing, empty or one a qpstack command wrote,
+/// as a run's; it is marked as such.
+pub fn claim_folder(dir: &Path) -> Result<(), RunError> {
+    replaceable(dir)?;
+    std::fs::create_dir_all(dir).map_err(|e| output_error(dir, e))?;
+    let marker = "A qpstack command wrote this folder: the next one into it may replace it.\n";
+    std::fs::write(dir.join(MARKER), marker).map_err(|e| output_error(dir, e))
+}
+
 /// Why `target` may not be replaced by a run, if it may not.
 fn replaceable(target: &Path) -> Result<(), RunError> {
     let refuse = |what: &str| {
