@@ -411,35 +411,26 @@ fn compare_writes_into_no_folder_of_the_user_s() {
     let dir = scratch_dir("compare-own");
     std::fs::write(dir.join("comparison.json"), "mine").unwrap();
     let spec = spec_path("ur5e_circle");
-    let out = qpstack(&[
-        "compare",
-        spec.to_str().unwrap(),
-        "--out",
-        dir.to_str().unwrap(),
-        "--set",
-        "scenario.duration=0.1",
-    ]);
-    assert!(out.code == ExitCode::FAILURE);
-    assert!(
-        stderr(&out).contains("it is a folder of other files"),
-        "{}",
-        stderr(&out)
-    );
-    assert_eq!(
-        std::fs::read_to_string(dir.join("comparison.json")).unwrap(),
-        "mine"
-    );
-    // A fresh folder is marked, so the next compare may write into it again.
-    let fresh = dir.join("fresh");
-    for _ in 0..2 {
-        let out = qpstack(&[
+    let compare = |into: &std::path::Path| {
+        let (spec, into) = (spec.to_str().unwrap(), into.to_str().unwrap());
+        qpstack(&[
             "compare",
-            spec.to_str().unwrap(),
+            spec,
             "--out",
-            fresh.to_str().unwrap(),
+            into,
             "--set",
             "scenario.duration=0.1",
-        ]);
+        ])
+    };
+    let out = compare(&dir);
+    assert!(out.code == ExitCode::FAILURE);
+    let err = stderr(&out);
+    assert!(err.contains("it is a folder of other files"), "{err}");
+    let kept = std::fs::read_to_string(dir.join("comparison.json")).unwrap();
+    assert_eq!(kept, "mine");
+    // A fresh folder is marked, so the next compare may write into it again.
+    for _ in 0..2 {
+        let out = compare(&dir.join("fresh"));
         assert!(out.success, "{}", stderr(&out));
     }
 }
