@@ -286,9 +286,9 @@ fn apply_override(spec: Spec, assignment: &str) -> Result<Spec, OverrideError> {
         .ok_or(("expected PATH=VALUE".to_string(), None))?;
     // A kind written as in the file, `Name` or `Name(...)`: RON's values
     // drop the name, so it is kept here, as serde's tag of the variant.
-    // (`Some(x)` and `None` are RON's options, which it reads itself.)
+    // (`Some(x)`, `None` and `NaN` are RON's own words, which it reads itself.)
     if let Some((name, inner)) =
-        variant_text(value_text).filter(|(name, _)| !matches!(*name, "Some" | "None"))
+        variant_text(value_text).filter(|(name, _)| !matches!(*name, "Some" | "None" | "NaN"))
     {
         let json = match inner {
             None => serde_json::Value::String(name.to_string()),
