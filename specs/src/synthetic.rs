@@ -39,7 +39,6 @@ Spec(
         mobile_base: false,
         initial: {{ {initial} }},
     ),
-    frames: {{ "tip": "{SERIAL_CHAIN_TIP}" }},
     groups: {{ "chain": [{group}] }},
     stages: [
         (
@@ -47,7 +46,7 @@ Spec(
             variables: ["chain"],
             objective_level: 1,
             tasks: [
-                (name: "tip", kind: Track(frame: Link("tip"),
+                (name: "tip", kind: Track(frame: Link("{SERIAL_CHAIN_TIP}"),
                     target: (velocity: [0.02, 0.01, -0.01, 0, 0, 0]), part: Position),
                  gain: 10, weight: 1e3),
                 (name: "joint_limits", kind: JointLimits(soft: false), gain: 5, margin: 0.05),
