@@ -786,6 +786,33 @@ fn task(
                 .unwrap_or_else(|| columns.iter().map(|&c| x0[c]).collect());
             Box::new(lib::Posture::new(columns.to_vec(), values).map_err(task_error)?)
         }
+        TaskKind::Coupling {
+            joint,
+            follows,
+            ratio,
+            offset,
+        } => {
+            // A robot variable's column is its index (`World::robot_columns`).
+            let column = |name: &str| {
+                let tree = world.state.tree();
+                tree.variable(name)
+                    .map_err(|_| loaded.unknown("joint", name, tree.variable_names()))
+            };
+            let (follower, leader) = (column(joint)?, column(follows)?);
+            if !columns.contains(&follower) {
+                return Err(loaded.error(
+                    &here,
+                    format!(
+                        "task `{}`: joint `{joint}` is not a variable of its stage",
+                        t.name
+                    ),
+                    Some("add it to the stage's `variables`".into()),
+                ));
+            }
+            Box::new(
+                lib::JointCoupling::new(follower, leader, *ratio, *offset).map_err(task_error)?,
+            )
+        }
         TaskKind::Custom { name, params } => {
             registry.make(name, params, res).map_err(|e| match e {
                 crate::registry::RegistryError::Unknown if registry.names().next().is_none() => {

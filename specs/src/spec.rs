@@ -458,6 +458,19 @@ pub enum TaskKind {
         #[serde(default)]
         reference: Option<Vec<f64>>,
     },
+    /// `joint` follows `follows`: `q_joint = ratio · q_follows + offset`.
+    Coupling {
+        /// The following joint.
+        joint: String,
+        /// The joint it follows.
+        follows: String,
+        /// The ratio `r` (default 1).
+        #[serde(default = "unit_ratio")]
+        ratio: f64,
+        /// The offset `c` (default 0).
+        #[serde(default)]
+        offset: f64,
+    },
     /// A task registered in code under `name`, with its own parameters.
     Custom {
         /// The registered name.
@@ -645,6 +658,9 @@ fn yes() -> bool {
 }
 fn one() -> Option<f64> {
     Some(1.0)
+}
+fn unit_ratio() -> f64 {
+    1.0
 }
 fn half() -> f64 {
     0.5

@@ -18,6 +18,7 @@
 //! | end-effector height | [`height`] | (11) |
 //! | joint position limits (velocity dampers) | [`limits`] | Sec. IV-D.1 |
 //! | posture | [`posture`] | — |
+//! | joint coupling `q_a = r q_b + c` (gear, linkage) | [`coupling`] | — |
 //! | joint-velocity regularisation (objective) | [`regularisation`] | Tables I–III |
 //!
 //! Joint velocity limits are hard bounds on a stage's variables
@@ -28,6 +29,7 @@ pub mod admittance;
 pub mod closed_loop;
 pub mod collision;
 pub mod coordination;
+pub mod coupling;
 pub mod frame;
 pub mod height;
 pub mod limits;
@@ -43,6 +45,7 @@ pub use admittance::Admittance;
 pub use closed_loop::{closed_loop_orientation, ClosedLoopTranslation};
 pub use collision::{Collision, Damper, SelfCollision};
 pub use coordination::{carried_midpoints, coordination};
+pub use coupling::JointCoupling;
 pub use frame::{FrameTracking, Part, Target};
 pub use height::Height;
 pub use limits::PositionLimits;

@@ -169,6 +169,10 @@ fn library(w: &World) -> Vec<(&'static str, Box<dyn Task>)> {
     ));
     tasks.push(("limits", Box::new(PositionLimits::new(w, &all, true))));
     tasks.push((
+        "joint coupling",
+        Box::new(JointCoupling::new(5, 3, -0.7, 0.2).unwrap()),
+    ));
+    tasks.push((
         "posture",
         Box::new(Posture::new(all.clone(), vec![0.1; all.len()]).unwrap()),
     ));
@@ -370,6 +374,12 @@ fn bad_parameters_are_errors_not_panics() {
     }
     assert!(ObstacleKeepOut::new(base, Vector3::new(f64::NAN, 0.0, 0.0), 1.0, true).is_err());
     assert!(Height::new(base, n.root, f64::NAN).is_err());
+    assert!(
+        JointCoupling::new(3, 3, 1.0, 0.0).is_err(),
+        "coupled to itself"
+    );
+    assert!(JointCoupling::new(3, 4, f64::INFINITY, 0.0).is_err());
+    assert!(JointCoupling::new(3, 4, 1.0, f64::NAN).is_err());
     let vkc = Measured::VirtualChain { chain: vkc(&w) };
     assert!(
         ManipulabilityObjective::new("m", vkc.clone(), JacobianKind::Spatial, 0..7, 1.0).is_err()

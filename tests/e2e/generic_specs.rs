@@ -640,3 +640,49 @@ fn a_urdf_s_collision_primitives_are_the_spec_s_bodies_and_spec_bodies_replace_a
         distance(&path)
     );
 }
+
+#[test]
+fn a_coupled_joint_follows_its_leader_and_the_tool_still_tracks_its_circle_s_points() {
+    // wrist_3 = 0.5 · wrist_2 + 0.6854, hard at gain 10, from 0.1 rad off at
+    // the start (wrist_3 at 0, wrist_2 at −π/2: 0 + 0.7854 − 0.6854), which
+    // asks 1 rad/s of the wrist, within its π rad/s.
+    let text = std::fs::read_to_string(spec_path("ur5e_circle")).unwrap();
+    let coupling = "(name: \"gear\", kind: Coupling(joint: \"wrist_3_joint\", \
+                    follows: \"wrist_2_joint\", ratio: 0.5, offset: 0.6854), gain: 10),\n                \
+                    (name: \"joint_limits\"";
+    let text = text.replacen("(name: \"joint_limits\"", coupling, 1);
+    let path = scratch_dir("coupling").join("coupled.ron");
+    std::fs::write(&path, text).unwrap();
+    // Five free joints: the tool's position, not its whole pose.
+    let set = [
+        "scenario.duration=3".to_string(),
+        "stages.arm.tasks.tool.kind.part=Position".to_string(),
+    ];
+    let loaded = qpstack_specs::load::load_spec(&path, &set).unwrap();
+    let out = run(&loaded, &Registry::new(), &RunOptions::default()).unwrap();
+    assert_eq!(out.summary.failed_ticks, 0);
+    let s = &out.series;
+    let (t, a, b) = (
+        s.column("t").unwrap(),
+        s.column("q/wrist_3_joint").unwrap(),
+        s.column("q/wrist_2_joint").unwrap(),
+    );
+    let gap = |i: usize| a[i] - 0.5 * b[i] - 0.6854;
+    assert!(
+        (gap(0) - 0.1).abs() < 1e-4,
+        "it starts uncoupled: {}",
+        gap(0)
+    );
+    // e(t) = e(0)·exp(−10 t) for a hard equality at gain 10 (explicit Euler
+    // at 2 ms: (1 − 0.02)^k): below 1e-6 from 1.5 s on.
+    let worst = (0..t.len())
+        .filter(|&i| t[i] >= 1.5)
+        .map(|i| gap(i).abs())
+        .fold(0.0, nan_max);
+    assert!(worst < 1e-6, "coupling error {worst:e} after 1.5 s");
+    // The coupling takes the wrist roll's freedom, not the tool's position:
+    // 2.75e-5 m at most from 2 s on (2.24e-5 uncoupled, whole pose).
+    let residual = s.column("arm/tool/residual").unwrap();
+    let late = (0..t.len()).filter(|&i| t[i] >= 2.0).map(|i| residual[i]);
+    assert!(late.fold(0.0, nan_max) < 1e-4);
+}

@@ -699,3 +699,27 @@ fn a_value_nested_too_deep_is_an_error_in_the_spec_s_words() {
     );
     assert!(!err.contains("serde_stacker"), "{err}");
 }
+
+#[test]
+fn a_coupling_names_two_joints_of_the_robot_and_its_follower_is_a_stage_variable() {
+    let from = "(name: \"joint_limits\"";
+    let gear = |joint: &str, follows: &str| {
+        format!(
+            "(name: \"gear\", kind: Coupling(joint: \"{joint}\", follows: \"{follows}\")),\n{from}"
+        )
+    };
+    let err = check_broken_in(
+        "ur5e_circle.ron",
+        "coupling-typo",
+        from,
+        &gear("wrist_3_jiont", "wrist_2_joint"),
+    );
+    assert!(err.contains("write `\"wrist_3_joint\"` instead"), "{err}");
+    let err = check_broken_in(
+        "ur5e_circle.ron",
+        "coupling-self",
+        from,
+        &gear("wrist_3_joint", "wrist_3_joint"),
+    );
+    assert!(err.contains("cannot be coupled to itself"), "{err}");
+}
