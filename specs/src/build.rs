@@ -786,6 +786,9 @@ fn task(
                 .unwrap_or_else(|| columns.iter().map(|&c| x0[c]).collect());
             Box::new(lib::Posture::new(columns.to_vec(), values).map_err(task_error)?)
         }
+        TaskKind::Distance { a, b, min, max } => Box::new(
+            lib::Distance::new(res.frame(a)?, res.frame(b)?, *min, *max).map_err(task_error)?,
+        ),
         TaskKind::Coupling {
             joint,
             follows,

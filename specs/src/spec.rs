@@ -458,6 +458,20 @@ pub enum TaskKind {
         #[serde(default)]
         reference: Option<Vec<f64>>,
     },
+    /// The distance between two frames' origins: `≥ min`, `≤ max`, both
+    /// (a band), or `=` (`min = max`).
+    Distance {
+        /// One frame.
+        a: FrameSpec,
+        /// The other.
+        b: FrameSpec,
+        /// At least this (m).
+        #[serde(default)]
+        min: Option<f64>,
+        /// At most this (m).
+        #[serde(default)]
+        max: Option<f64>,
+    },
     /// `joint` follows `follows`: `q_joint = ratio · q_follows + offset`.
     Coupling {
         /// The following joint.

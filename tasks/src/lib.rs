@@ -19,6 +19,7 @@
 //! | joint position limits (velocity dampers) | [`limits`] | Sec. IV-D.1 |
 //! | posture | [`posture`] | — |
 //! | joint coupling `q_a = r q_b + c` (gear, linkage) | [`coupling`] | — |
+//! | distance between two frames (`≥`, `≤`, band, `=`) | [`distance`] | — |
 //! | joint-velocity regularisation (objective) | [`regularisation`] | Tables I–III |
 //!
 //! Joint velocity limits are hard bounds on a stage's variables
@@ -30,6 +31,7 @@ pub mod closed_loop;
 pub mod collision;
 pub mod coordination;
 pub mod coupling;
+pub mod distance;
 pub mod frame;
 pub mod height;
 pub mod limits;
@@ -46,6 +48,7 @@ pub use closed_loop::{closed_loop_orientation, ClosedLoopTranslation};
 pub use collision::{Collision, Damper, SelfCollision};
 pub use coordination::{carried_midpoints, coordination};
 pub use coupling::JointCoupling;
+pub use distance::Distance;
 pub use frame::{FrameTracking, Part, Target};
 pub use height::Height;
 pub use limits::PositionLimits;

@@ -168,6 +168,16 @@ fn library(w: &World) -> Vec<(&'static str, Box<dyn Task>)> {
         Box::new(Collision::new(tree, bodies, vec![pole], damper).unwrap()),
     ));
     tasks.push(("limits", Box::new(PositionLimits::new(w, &all, true))));
+    for (what, min, max) in [
+        ("distance ≥", Some(0.3), None),
+        ("distance band", Some(0.2), Some(0.6)),
+        ("distance =", Some(0.4), Some(0.4)),
+    ] {
+        tasks.push((
+            what,
+            Box::new(Distance::new(c1, Frame::link(n.e2), min, max).unwrap()),
+        ));
+    }
     tasks.push((
         "joint coupling",
         Box::new(JointCoupling::new(5, 3, -0.7, 0.2).unwrap()),

@@ -686,3 +686,36 @@ fn a_coupled_joint_follows_its_leader_and_the_tool_still_tracks_its_circle_s_poi
     let late = (0..t.len()).filter(|&i| t[i] >= 2.0).map(|i| residual[i]);
     assert!(late.fold(0.0, nan_max) < 1e-4);
 }
+
+#[test]
+fn a_distance_limit_keeps_the_tool_within_reach_of_the_base_where_the_circle_leaves_it() {
+    // Unconstrained, the circle takes the tool 0.58–0.71 m from the base.
+    // At most 0.65 m (hard, gain 5): from 0.706 m at the start it converges
+    // to the limit and holds it, the circle giving way.
+    let text = std::fs::read_to_string(spec_path("ur5e_circle")).unwrap();
+    let limit = "(name: \"reach\", kind: Distance(a: Link(\"tool\"), b: Link(\"base_link\"), \
+                 max: 0.65), gain: 5),\n                (name: \"joint_limits\"";
+    let text = text.replacen("(name: \"joint_limits\"", limit, 1);
+    let path = scratch_dir("distance").join("reach.ron");
+    std::fs::write(&path, text).unwrap();
+    let loaded = qpstack_specs::load::load_spec(&path, &[]).unwrap();
+    let out = run(&loaded, &Registry::new(), &RunOptions::default()).unwrap();
+    assert_eq!(out.summary.failed_ticks, 0);
+    let (t, d) = (
+        out.series.column("t").unwrap(),
+        out.series.column("arm/reach/value").unwrap(),
+    );
+    // The recorded distance is the geometry's: the tool's and base's origins.
+    let tool = tool_poses(&out);
+    for i in [0, t.len() / 2, t.len() - 1] {
+        assert!((tool[i].translation.norm() - d[i]).abs() < 1e-9, "row {i}");
+    }
+    assert!(d[0] > 0.70, "it starts beyond the limit: {}", d[0]);
+    let late: Vec<f64> = (0..t.len())
+        .filter(|&i| t[i] >= 3.0)
+        .map(|i| d[i])
+        .collect();
+    let farthest = late.iter().copied().fold(0.0, nan_max);
+    assert!(farthest <= 0.65 + 1e-6, "{farthest}");
+    assert!(farthest >= 0.65 - 1e-4, "the limit binds: {farthest}");
+}
