@@ -375,6 +375,18 @@ fn damper(loaded: &LoadedSpec, here: &str, kind: &TaskKind) -> Result<Option<Dam
         .map_err(|e| loaded.error(here, e.to_string(), None))
 }
 
+/// A spec's axis name, `"x"`, `"y"` or `"z"`, as the task takes it.
+fn axis_char(loaded: &LoadedSpec, here: &str, axis: &str) -> Result<char, SpecError> {
+    match axis {
+        "x" | "y" | "z" => Ok(axis.chars().next().unwrap_or('z')),
+        other => Err(loaded.error(
+            here,
+            format!("the pointing axis is \"x\", \"y\" or \"z\", got \"{other}\""),
+            None,
+        )),
+    }
+}
+
 /// A hard collision task's pairs at least `d_s` apart at the start: a pair
 /// closer than that (adjacent shapes that cannot part, a world body inside
 /// the robot) makes every tick's QP infeasible, so it is refused here with
@@ -785,6 +797,45 @@ fn task(
                 .clone()
                 .unwrap_or_else(|| columns.iter().map(|&c| x0[c]).collect());
             Box::new(lib::Posture::new(columns.to_vec(), values).map_err(task_error)?)
+        }
+        TaskKind::AxisAlign {
+            frame,
+            axis,
+            direction,
+        } => Box::new(
+            lib::AxisAlign::new(
+                res.frame(frame)?,
+                axis_char(loaded, &here, axis)?,
+                Vector3::from(direction.0),
+            )
+            .map_err(task_error)?,
+        ),
+        TaskKind::LookAt {
+            frame,
+            axis,
+            point,
+            target,
+        } => {
+            let target = match (point, target) {
+                (Some(p), None) => Frame::Link {
+                    link: world.state.tree().root(),
+                    offset: Pose::from_xyz_rpy(p.0, [0.0; 3]),
+                },
+                (None, Some(f)) => res.frame(f)?,
+                _ => {
+                    return Err(loaded.error(
+                        &here,
+                        format!("task `{}`: look at a `point` or a `target`", t.name),
+                        Some(
+                            "give exactly one of `point: [x, y, z]` and `target: Link(...)`".into(),
+                        ),
+                    ))
+                }
+            };
+            Box::new(
+                lib::LookAt::new(res.frame(frame)?, axis_char(loaded, &here, axis)?, target)
+                    .map_err(task_error)?,
+            )
         }
         TaskKind::Distance { a, b, min, max } => Box::new(
             lib::Distance::new(res.frame(a)?, res.frame(b)?, *min, *max).map_err(task_error)?,

@@ -458,6 +458,31 @@ pub enum TaskKind {
         #[serde(default)]
         reference: Option<Vec<f64>>,
     },
+    /// `frame`'s `axis` (`"x"`, `"y"` or `"z"`) along the world `direction`.
+    AxisAlign {
+        /// The frame.
+        frame: FrameSpec,
+        /// Its pointing axis (default `"z"`).
+        #[serde(default = "z_name")]
+        axis: String,
+        /// The direction in the world.
+        direction: Xyz,
+    },
+    /// `frame`'s `axis` pointing at a world `point` or at `target`'s origin
+    /// (one of the two).
+    LookAt {
+        /// The frame.
+        frame: FrameSpec,
+        /// Its pointing axis (default `"z"`).
+        #[serde(default = "z_name")]
+        axis: String,
+        /// A point fixed in the world.
+        #[serde(default)]
+        point: Option<Xyz>,
+        /// Or another frame.
+        #[serde(default)]
+        target: Option<FrameSpec>,
+    },
     /// The distance between two frames' origins: `≥ min`, `≤ max`, both
     /// (a band), or `=` (`min = max`).
     Distance {
@@ -672,6 +697,9 @@ fn yes() -> bool {
 }
 fn one() -> Option<f64> {
     Some(1.0)
+}
+fn z_name() -> String {
+    "z".into()
 }
 fn unit_ratio() -> f64 {
     1.0

@@ -20,6 +20,7 @@
 //! | posture | [`posture`] | — |
 //! | joint coupling `q_a = r q_b + c` (gear, linkage) | [`coupling`] | — |
 //! | distance between two frames (`≥`, `≤`, band, `=`) | [`distance`] | — |
+//! | a frame's axis along a direction or at a point (look-at) | [`pointing`] | — |
 //! | joint-velocity regularisation (objective) | [`regularisation`] | Tables I–III |
 //!
 //! Joint velocity limits are hard bounds on a stage's variables
@@ -37,6 +38,7 @@ pub mod height;
 pub mod limits;
 pub mod manipulability;
 pub mod obstacle;
+pub mod pointing;
 pub mod posture;
 pub mod regularisation;
 pub mod trajectory;
@@ -54,6 +56,7 @@ pub use height::Height;
 pub use limits::PositionLimits;
 pub use manipulability::{ManipulabilityObjective, Measured};
 pub use obstacle::ObstacleKeepOut;
+pub use pointing::{AxisAlign, LookAt};
 pub use posture::Posture;
 pub use regularisation::Regularisation;
 pub use trajectory::{Circle, Interpolation, Trajectory, TrajectoryError, Waypoint, Waypoints};

@@ -178,6 +178,24 @@ fn library(w: &World) -> Vec<(&'static str, Box<dyn Task>)> {
             Box::new(Distance::new(c1, Frame::link(n.e2), min, max).unwrap()),
         ));
     }
+    for axis in ['x', 'y', 'z'] {
+        tasks.push((
+            "axis align",
+            Box::new(AxisAlign::new(c1, axis, Vector3::new(0.3, -0.2, 1.0)).unwrap()),
+        ));
+    }
+    let point = Frame::Link {
+        link: n.root,
+        offset: Pose::from_xyz_rpy([1.2, -0.3, 0.5], [0.0; 3]),
+    };
+    tasks.push((
+        "look at a point",
+        Box::new(LookAt::new(c1, 'x', point).unwrap()),
+    ));
+    tasks.push((
+        "look at a frame",
+        Box::new(LookAt::new(c1, 'z', Frame::link(n.e2)).unwrap()),
+    ));
     tasks.push((
         "joint coupling",
         Box::new(JointCoupling::new(5, 3, -0.7, 0.2).unwrap()),
@@ -389,6 +407,9 @@ fn bad_parameters_are_errors_not_panics() {
         "coupled to itself"
     );
     assert!(JointCoupling::new(3, 4, f64::INFINITY, 0.0).is_err());
+    assert!(AxisAlign::new(base, 'z', Vector3::zeros()).is_err());
+    assert!(AxisAlign::new(base, 'w', Vector3::z()).is_err());
+    assert!(AxisAlign::new(base, 'z', Vector3::new(0.0, 0.0, f64::NAN)).is_err());
     assert!(JointCoupling::new(3, 4, 1.0, f64::NAN).is_err());
     let vkc = Measured::VirtualChain { chain: vkc(&w) };
     assert!(

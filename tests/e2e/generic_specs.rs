@@ -641,25 +641,37 @@ fn a_urdf_s_collision_primitives_are_the_spec_s_bodies_and_spec_bodies_replace_a
     );
 }
 
+/// `ur5e_circle` with `task` (RON text) added before its joint limits, run
+/// with `set`.
+fn ur5e_circle_with(task: &str, set: &[&str]) -> RunOutput {
+    let text = std::fs::read_to_string(spec_path("ur5e_circle")).unwrap();
+    let anchor = "(name: \"joint_limits\"";
+    let text = text.replacen(anchor, &format!("{task},\n                {anchor}"), 1);
+    // One file per task: tests run at once.
+    let mut hash = std::collections::hash_map::DefaultHasher::new();
+    std::hash::Hash::hash(task, &mut hash);
+    let name = format!("{:016x}.ron", std::hash::Hasher::finish(&hash));
+    let path = scratch_dir("with-task").join(name);
+    std::fs::write(&path, text).unwrap();
+    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+    let loaded = qpstack_specs::load::load_spec(&path, &set).unwrap();
+    run(&loaded, &Registry::new(), &RunOptions::default()).unwrap()
+}
+
 #[test]
 fn a_coupled_joint_follows_its_leader_and_the_tool_still_tracks_its_circle_s_points() {
     // wrist_3 = 0.5 · wrist_2 + 0.6854, hard at gain 10, from 0.1 rad off at
     // the start (wrist_3 at 0, wrist_2 at −π/2: 0 + 0.7854 − 0.6854), which
     // asks 1 rad/s of the wrist, within its π rad/s.
-    let text = std::fs::read_to_string(spec_path("ur5e_circle")).unwrap();
-    let coupling = "(name: \"gear\", kind: Coupling(joint: \"wrist_3_joint\", \
-                    follows: \"wrist_2_joint\", ratio: 0.5, offset: 0.6854), gain: 10),\n                \
-                    (name: \"joint_limits\"";
-    let text = text.replacen("(name: \"joint_limits\"", coupling, 1);
-    let path = scratch_dir("coupling").join("coupled.ron");
-    std::fs::write(&path, text).unwrap();
     // Five free joints: the tool's position, not its whole pose.
-    let set = [
-        "scenario.duration=3".to_string(),
-        "stages.arm.tasks.tool.kind.part=Position".to_string(),
-    ];
-    let loaded = qpstack_specs::load::load_spec(&path, &set).unwrap();
-    let out = run(&loaded, &Registry::new(), &RunOptions::default()).unwrap();
+    let out = ur5e_circle_with(
+        "(name: \"gear\", kind: Coupling(joint: \"wrist_3_joint\", follows: \"wrist_2_joint\", \
+         ratio: 0.5, offset: 0.6854), gain: 10)",
+        &[
+            "scenario.duration=3",
+            "stages.arm.tasks.tool.kind.part=Position",
+        ],
+    );
     assert_eq!(out.summary.failed_ticks, 0);
     let s = &out.series;
     let (t, a, b) = (
@@ -692,14 +704,11 @@ fn a_distance_limit_keeps_the_tool_within_reach_of_the_base_where_the_circle_lea
     // Unconstrained, the circle takes the tool 0.58–0.71 m from the base.
     // At most 0.65 m (hard, gain 5): from 0.706 m at the start it converges
     // to the limit and holds it, the circle giving way.
-    let text = std::fs::read_to_string(spec_path("ur5e_circle")).unwrap();
-    let limit = "(name: \"reach\", kind: Distance(a: Link(\"tool\"), b: Link(\"base_link\"), \
-                 max: 0.65), gain: 5),\n                (name: \"joint_limits\"";
-    let text = text.replacen("(name: \"joint_limits\"", limit, 1);
-    let path = scratch_dir("distance").join("reach.ron");
-    std::fs::write(&path, text).unwrap();
-    let loaded = qpstack_specs::load::load_spec(&path, &[]).unwrap();
-    let out = run(&loaded, &Registry::new(), &RunOptions::default()).unwrap();
+    let out = ur5e_circle_with(
+        "(name: \"reach\", kind: Distance(a: Link(\"tool\"), b: Link(\"base_link\"), \
+         max: 0.65), gain: 5)",
+        &[],
+    );
     assert_eq!(out.summary.failed_ticks, 0);
     let (t, d) = (
         out.series.column("t").unwrap(),
@@ -718,4 +727,70 @@ fn a_distance_limit_keeps_the_tool_within_reach_of_the_base_where_the_circle_lea
     let farthest = late.iter().copied().fold(0.0, nan_max);
     assert!(farthest <= 0.65 + 1e-6, "{farthest}");
     assert!(farthest >= 0.65 - 1e-4, "the limit binds: {farthest}");
+}
+
+#[test]
+fn a_tool_that_looks_at_a_point_keeps_its_axis_on_it_while_it_moves() {
+    // The tool's position follows the circle; its z axis, at gain 5, turns
+    // to the point 0.49 m below the circle's centre and stays on it.
+    let out = ur5e_circle_with(
+        "(name: \"look\", kind: LookAt(frame: Link(\"tool\"), point: [-0.3919, -0.1333, 0.0]), \
+         gain: 5)",
+        &[
+            "scenario.duration=5",
+            "stages.arm.tasks.tool.kind.part=Position",
+        ],
+    );
+    assert_eq!(out.summary.failed_ticks, 0);
+    // The angle between the tool's z axis and the point, from the recorded
+    // joints' forward kinematics.
+    let point = nalgebra::Vector3::new(-0.3919, -0.1333, 0.0);
+    let angle = |pose: &Pose| {
+        let axis = pose.rotation * nalgebra::Vector3::z();
+        axis.angle(&(point - pose.translation))
+    };
+    let (t, poses) = (out.series.column("t").unwrap(), tool_poses(&out));
+    assert!(
+        angle(&poses[0]) > 0.1,
+        "it starts off: {}",
+        angle(&poses[0])
+    );
+    let worst = (0..t.len())
+        .filter(|&i| t[i] >= 2.0)
+        .map(|i| angle(&poses[i]))
+        .fold(0.0, nan_max);
+    assert!(worst < 1e-4, "{worst} rad off the point after 2 s");
+    let residual = out.series.column("arm/tool/residual").unwrap();
+    let late = (0..t.len()).filter(|&i| t[i] >= 2.0).map(|i| residual[i]);
+    assert!(
+        late.fold(0.0, nan_max) < 1e-4,
+        "the circle is still followed"
+    );
+}
+
+#[test]
+fn a_tool_axis_aligned_with_a_direction_stays_aligned_while_it_moves() {
+    let out = ur5e_circle_with(
+        "(name: \"align\", kind: AxisAlign(frame: Link(\"tool\"), axis: \"z\", \
+         direction: [0, 0.3, -1]), gain: 5)",
+        &[
+            "scenario.duration=5",
+            "stages.arm.tasks.tool.kind.part=Position",
+        ],
+    );
+    assert_eq!(out.summary.failed_ticks, 0);
+    let direction = nalgebra::Vector3::new(0.0, 0.3, -1.0);
+    let angle = |pose: &Pose| (pose.rotation * nalgebra::Vector3::z()).angle(&direction);
+    let (t, poses) = (out.series.column("t").unwrap(), tool_poses(&out));
+    assert!(
+        angle(&poses[0]) > 0.2,
+        "it starts off: {}",
+        angle(&poses[0])
+    );
+    let worst = (0..t.len())
+        .filter(|&i| t[i] >= 2.0)
+        .map(|i| angle(&poses[i]))
+        .fold(0.0, nan_max);
+    // 3.6e-6 at the end: Euler steps of a moving arm at 2 ms.
+    assert!(worst < 2e-5, "{worst} rad off the direction after 2 s");
 }

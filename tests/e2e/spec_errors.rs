@@ -723,3 +723,30 @@ fn a_coupling_names_two_joints_of_the_robot_and_its_follower_is_a_stage_variable
     );
     assert!(err.contains("cannot be coupled to itself"), "{err}");
 }
+
+#[test]
+fn a_look_at_takes_one_point_or_one_target_and_an_axis_x_y_or_z() {
+    let from = "(name: \"joint_limits\"";
+    let with = |kind: &str| format!("(name: \"look\", kind: {kind}),\n{from}");
+    for (kind, what) in [
+        (
+            "LookAt(frame: Link(\"tool\"))",
+            "look at a `point` or a `target`",
+        ),
+        (
+            "LookAt(frame: Link(\"tool\"), point: [1, 0, 0], target: Link(\"tool\"))",
+            "look at a `point` or a `target`",
+        ),
+        (
+            "AxisAlign(frame: Link(\"tool\"), axis: \"w\", direction: [0, 0, 1])",
+            "the pointing axis is \"x\", \"y\" or \"z\", got \"w\"",
+        ),
+        (
+            "AxisAlign(frame: Link(\"tool\"), direction: [0, 0, 0])",
+            "not all 0",
+        ),
+    ] {
+        let err = check_broken_in("ur5e_circle.ron", "look-at", from, &with(kind));
+        assert!(err.contains(what), "{kind}: {err}");
+    }
+}
