@@ -837,6 +837,40 @@ fn task(
                     .map_err(task_error)?,
             )
         }
+        TaskKind::HalfSpace {
+            frame,
+            normal,
+            offset,
+        } => Box::new(
+            lib::HalfSpace::new(res.frame(frame)?, Vector3::from(normal.0), *offset)
+                .map_err(task_error)?,
+        ),
+        TaskKind::InBox {
+            frame,
+            centre,
+            half_extents,
+        } => Box::new(
+            lib::InBox::new(
+                res.frame(frame)?,
+                Vector3::from(centre.0),
+                Vector3::from(half_extents.0),
+            )
+            .map_err(task_error)?,
+        ),
+        TaskKind::InCone {
+            frame,
+            apex,
+            axis,
+            half_angle,
+        } => Box::new(
+            lib::InCone::new(
+                res.frame(frame)?,
+                Vector3::from(apex.0),
+                Vector3::from(axis.0),
+                *half_angle,
+            )
+            .map_err(task_error)?,
+        ),
         TaskKind::Distance { a, b, min, max } => Box::new(
             lib::Distance::new(res.frame(a)?, res.frame(b)?, *min, *max).map_err(task_error)?,
         ),

@@ -483,6 +483,36 @@ pub enum TaskKind {
         #[serde(default)]
         target: Option<FrameSpec>,
     },
+    /// The frame's origin where `normal · p ≥ offset` (world).
+    HalfSpace {
+        /// The frame.
+        frame: FrameSpec,
+        /// The plane's normal, towards the allowed side.
+        normal: Xyz,
+        /// The plane's signed distance from the origin along `normal` (m).
+        #[serde(default)]
+        offset: f64,
+    },
+    /// The frame's origin inside the axis-aligned box `centre ± half_extents`.
+    InBox {
+        /// The frame.
+        frame: FrameSpec,
+        /// The box's centre (world).
+        centre: Xyz,
+        /// Its half extents (m, each > 0).
+        half_extents: Xyz,
+    },
+    /// The frame's origin inside the cone of `apex`, `axis`, `half_angle`.
+    InCone {
+        /// The frame.
+        frame: FrameSpec,
+        /// The apex (world).
+        apex: Xyz,
+        /// The axis, from the apex into the cone.
+        axis: Xyz,
+        /// The half angle (rad, in (0, π/2]).
+        half_angle: f64,
+    },
     /// The distance between two frames' origins: `≥ min`, `≤ max`, both
     /// (a band), or `=` (`min = max`).
     Distance {

@@ -21,6 +21,7 @@
 //! | joint coupling `q_a = r q_b + c` (gear, linkage) | [`coupling`] | — |
 //! | distance between two frames (`≥`, `≤`, band, `=`) | [`distance`] | — |
 //! | a frame's axis along a direction or at a point (look-at) | [`pointing`] | — |
+//! | a frame's origin in a half-space, a box or a cone | [`region`] | — |
 //! | joint-velocity regularisation (objective) | [`regularisation`] | Tables I–III |
 //!
 //! Joint velocity limits are hard bounds on a stage's variables
@@ -40,6 +41,7 @@ pub mod manipulability;
 pub mod obstacle;
 pub mod pointing;
 pub mod posture;
+pub mod region;
 pub mod regularisation;
 pub mod trajectory;
 
@@ -58,5 +60,6 @@ pub use manipulability::{ManipulabilityObjective, Measured};
 pub use obstacle::ObstacleKeepOut;
 pub use pointing::{AxisAlign, LookAt};
 pub use posture::Posture;
+pub use region::{HalfSpace, InBox, InCone};
 pub use regularisation::Regularisation;
 pub use trajectory::{Circle, Interpolation, Trajectory, TrajectoryError, Waypoint, Waypoints};

@@ -197,6 +197,26 @@ fn library(w: &World) -> Vec<(&'static str, Box<dyn Task>)> {
         Box::new(LookAt::new(c1, 'z', Frame::link(n.e2)).unwrap()),
     ));
     tasks.push((
+        "half-space",
+        Box::new(HalfSpace::new(c1, Vector3::new(0.2, -1.0, 0.4), 0.1).unwrap()),
+    ));
+    tasks.push((
+        "box",
+        Box::new(InBox::new(c1, Vector3::new(0.5, 0.1, 0.9), Vector3::new(0.2, 0.3, 0.1)).unwrap()),
+    ));
+    tasks.push((
+        "cone",
+        Box::new(
+            InCone::new(
+                c1,
+                Vector3::new(0.0, 0.0, 0.3),
+                Vector3::new(1.0, 0.2, 0.3),
+                0.6,
+            )
+            .unwrap(),
+        ),
+    ));
+    tasks.push((
         "joint coupling",
         Box::new(JointCoupling::new(5, 3, -0.7, 0.2).unwrap()),
     ));
@@ -408,6 +428,9 @@ fn bad_parameters_are_errors_not_panics() {
     );
     assert!(JointCoupling::new(3, 4, f64::INFINITY, 0.0).is_err());
     assert!(AxisAlign::new(base, 'z', Vector3::zeros()).is_err());
+    assert!(HalfSpace::new(base, Vector3::zeros(), 0.0).is_err());
+    assert!(InBox::new(base, Vector3::zeros(), Vector3::new(1.0, 0.0, 1.0)).is_err());
+    assert!(InCone::new(base, Vector3::zeros(), Vector3::z(), 2.0).is_err());
     assert!(AxisAlign::new(base, 'w', Vector3::z()).is_err());
     assert!(AxisAlign::new(base, 'z', Vector3::new(0.0, 0.0, f64::NAN)).is_err());
     assert!(JointCoupling::new(3, 4, 1.0, f64::NAN).is_err());

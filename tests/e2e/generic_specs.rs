@@ -794,3 +794,61 @@ fn a_tool_axis_aligned_with_a_direction_stays_aligned_while_it_moves() {
     // 3.6e-6 at the end: Euler steps of a moving arm at 2 ms.
     assert!(worst < 2e-5, "{worst} rad off the direction after 2 s");
 }
+
+#[test]
+fn region_constraints_cut_the_circle_where_it_leaves_them() {
+    // The circle: centre (−0.3919, −0.1333), radius 0.1, in a horizontal
+    // plane; unconstrained, the tool's y spans −0.233..−0.033.
+    let side = ur5e_circle_with(
+        "(name: \"side\", kind: HalfSpace(frame: Link(\"tool\"), normal: [0, 1, 0], \
+         offset: -0.18), gain: 5)",
+        &[],
+    );
+    assert_eq!(side.summary.failed_ticks, 0);
+    let y: Vec<f64> = tool_poses(&side).iter().map(|p| p.translation.y).collect();
+    let lowest = y.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(y.iter().all(|v| !v.is_nan()));
+    assert!(lowest >= -0.18 - 1e-9 && lowest <= -0.18 + 1e-3, "{lowest}");
+    // The box cuts x to ±0.07 about the centre: from 0.1 out at the start.
+    let boxed = ur5e_circle_with(
+        "(name: \"box\", kind: InBox(frame: Link(\"tool\"), centre: [-0.3919, -0.1333, 0.4879], \
+         half_extents: [0.07, 0.5, 0.5]), gain: 5)",
+        &[],
+    );
+    assert_eq!(boxed.summary.failed_ticks, 0);
+    let t = boxed.series.column("t").unwrap();
+    let x: Vec<f64> = tool_poses(&boxed)
+        .iter()
+        .map(|p| (p.translation.x + 0.3919).abs())
+        .collect();
+    assert!(x[0] > 0.09, "it starts outside: {}", x[0]);
+    let widest = (0..t.len())
+        .filter(|&i| t[i] >= 2.0)
+        .map(|i| x[i])
+        .fold(0.0, nan_max);
+    assert!(widest <= 0.07 + 1e-6 && widest >= 0.07 - 1e-3, "{widest}");
+    // The cone about the vertical through the centre, apex 0.4879 m below
+    // the plane: its 0.17 rad half angle (0.084 m at the plane) cuts the
+    // 0.1 m circle too.
+    let cone = ur5e_circle_with(
+        "(name: \"cone\", kind: InCone(frame: Link(\"tool\"), apex: [-0.3919, -0.1333, 0.0], \
+         axis: [0, 0, 1], half_angle: 0.17), gain: 5)",
+        &[],
+    );
+    assert_eq!(cone.summary.failed_ticks, 0);
+    let t = cone.series.column("t").unwrap();
+    let angle: Vec<f64> = tool_poses(&cone)
+        .iter()
+        .map(|p| {
+            let r = p.translation - nalgebra::Vector3::new(-0.3919, -0.1333, 0.0);
+            r.angle(&nalgebra::Vector3::z())
+        })
+        .collect();
+    // 6.8e-5 rad over: each 2 ms Euler step along the curved boundary leaks
+    // outward (κ v² Δt²/2) until the gain's pull (k γ Δt) balances it.
+    let widest = (0..t.len())
+        .filter(|&i| t[i] >= 2.0)
+        .map(|i| angle[i])
+        .fold(0.0, nan_max);
+    assert!(widest <= 0.17 + 1e-4 && widest >= 0.17 - 1e-3, "{widest}");
+}
