@@ -808,7 +808,7 @@ fn region_constraints_cut_the_circle_where_it_leaves_them() {
     let y: Vec<f64> = tool_poses(&side).iter().map(|p| p.translation.y).collect();
     let lowest = y.iter().copied().fold(f64::INFINITY, f64::min);
     assert!(y.iter().all(|v| !v.is_nan()));
-    assert!(lowest >= -0.18 - 1e-9 && lowest <= -0.18 + 1e-3, "{lowest}");
+    assert!((-0.18 - 1e-9..=-0.18 + 1e-3).contains(&lowest), "{lowest}");
     // The box cuts x to ±0.07 about the centre: from 0.1 out at the start.
     let boxed = ur5e_circle_with(
         "(name: \"box\", kind: InBox(frame: Link(\"tool\"), centre: [-0.3919, -0.1333, 0.4879], \
@@ -826,7 +826,7 @@ fn region_constraints_cut_the_circle_where_it_leaves_them() {
         .filter(|&i| t[i] >= 2.0)
         .map(|i| x[i])
         .fold(0.0, nan_max);
-    assert!(widest <= 0.07 + 1e-6 && widest >= 0.07 - 1e-3, "{widest}");
+    assert!((0.07 - 1e-3..=0.07 + 1e-6).contains(&widest), "{widest}");
     // The cone about the vertical through the centre, apex 0.4879 m below
     // the plane: its 0.17 rad half angle (0.084 m at the plane) cuts the
     // 0.1 m circle too.
@@ -850,5 +850,5 @@ fn region_constraints_cut_the_circle_where_it_leaves_them() {
         .filter(|&i| t[i] >= 2.0)
         .map(|i| angle[i])
         .fold(0.0, nan_max);
-    assert!(widest <= 0.17 + 1e-4 && widest >= 0.17 - 1e-3, "{widest}");
+    assert!((0.17 - 1e-3..=0.17 + 1e-4).contains(&widest), "{widest}");
 }
