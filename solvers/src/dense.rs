@@ -1699,6 +1699,54 @@ mod tests {
         2f64.powi(k.clamp(-RUIZ_STEP, RUIZ_STEP))
     }
 
+    /// `min ½‖x‖² − x₀ − x₁` s.t. `x₀ ≤ 0.5`, equilibrated (its factors
+    /// are all 1): the optimum `(0.5, 1)` with the row active, `μ = 0.5`.
+    fn kkt_of(x: [f64; 2], mu: f64) -> Option<String> {
+        let qp = QpProblem::new(
+            DMatrix::identity(2, 2),
+            DVector::from_vec(vec![-1.0, -1.0]),
+            DMatrix::from_row_slice(1, 2, &[1.0, 0.0]),
+            DVector::from_vec(vec![f64::NEG_INFINITY]),
+            DVector::from_vec(vec![0.5]),
+        )
+        .unwrap();
+        let mut scaled = Scaled::default();
+        scaled.equilibrate(&qp);
+        assert_eq!(scaled.d.as_slice(), [1.0, 1.0], "nothing to equilibrate");
+        let upper = Active {
+            row: 0,
+            sign: -1.0,
+            equality: false,
+        };
+        let (mut px, mut aty, mut r) = (DVector::zeros(2), DVector::zeros(2), DVector::zeros(2));
+        let mut ax = DVector::zeros(1);
+        let x = DVector::from_vec(x.to_vec());
+        kkt_error(
+            &scaled,
+            &x,
+            &[upper],
+            &[mu],
+            (&mut px, &mut aty, &mut r, &mut ax),
+        )
+    }
+
+    #[test]
+    fn the_optimality_check_refuses_an_answer_a_little_off() {
+        assert_eq!(kkt_of([0.5, 1.0], 0.5), None, "the optimum passes");
+        // 1e-4 off in stationarity or 1e-5 past the row: far below a wrong
+        // answer's miss, far above rounding. A looser tolerance (1e-2 for
+        // the conditions, 1e-3 for the rows) let these through.
+        let off = kkt_of([0.5, 1.0 + 1e-4], 0.5).unwrap();
+        assert!(off.contains("stationarity"), "{off}");
+        let past = kkt_of([0.5 + 1e-5, 1.0], 0.5 - 1e-5).unwrap();
+        assert!(past.contains("row 0 is violated"), "{past}");
+        let sign = kkt_of([0.5, 1.0], -0.5).unwrap();
+        assert!(
+            sign.contains("stationarity") || sign.contains("wrong sign"),
+            "{sign}"
+        );
+    }
+
     #[test]
     fn the_ruiz_factor_from_exponent_bits_equals_the_formula() {
         let subnormal = [5e-324, 1e-320, f64::MIN_POSITIVE / 3.0];
