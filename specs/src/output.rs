@@ -124,9 +124,13 @@ impl RunFolder {
             let beside = PathBuf::from(beside);
             std::fs::rename(&self.staging, &beside).map_err(|e| output_error(&beside, e))?;
             self.done = true;
+            let why = match refused {
+                RunError::Output { reason, .. } => reason,
+                other => other.to_string(),
+            };
             return Err(output_error(
                 &self.target,
-                format!("{refused}; this run's outputs are in {}", beside.display()),
+                format!("{why}; this run's outputs are in {}", beside.display()),
             ));
         }
         if std::fs::symlink_metadata(&self.target).is_ok() {
@@ -253,4 +257,34 @@ fn same_file(file: &File, path: &Path) -> bool {
 #[cfg(not(unix))]
 fn same_file(_file: &File, path: &Path) -> bool {
     path.exists()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_target_the_user_took_during_the_run_is_kept_and_the_run_goes_beside_it() {
+        let dir = std::env::temp_dir().join(format!("qpstack-output-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let target = dir.join("run");
+        let folder = RunFolder::create(&target).unwrap();
+        std::fs::write(folder.path().join("summary.json"), "{}").unwrap();
+        // Meanwhile the user puts a folder of their own there.
+        std::fs::create_dir_all(&target).unwrap();
+        std::fs::write(target.join("notes.txt"), "mine").unwrap();
+        let err = folder.commit().unwrap_err().to_string();
+        let beside = dir.join(format!("run.{}", std::process::id()));
+        assert!(
+            err.contains("a folder of other files") && err.contains("this run's outputs are in"),
+            "{err}"
+        );
+        assert_eq!(err.matches("cannot write").count(), 1, "{err}");
+        assert_eq!(
+            std::fs::read_to_string(target.join("notes.txt")).unwrap(),
+            "mine"
+        );
+        assert!(beside.join("summary.json").is_file() && beside.join(MARKER).is_file());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
