@@ -641,6 +641,14 @@ fn a_urdf_s_collision_primitives_are_the_spec_s_bodies_and_spec_bodies_replace_a
     );
 }
 
+/// The worst (NaN-propagating max) of `value(i)` over the rows from `t0` s on.
+fn worst_from(t: &[f64], t0: f64, value: impl Fn(usize) -> f64) -> f64 {
+    (0..t.len())
+        .filter(|&i| t[i] >= t0)
+        .map(value)
+        .fold(0.0, nan_max)
+}
+
 /// `ur5e_circle` with `task` (RON text) added before its joint limits, run
 /// with `set`.
 fn ur5e_circle_with(task: &str, set: &[&str]) -> RunOutput {
@@ -687,16 +695,13 @@ fn a_coupled_joint_follows_its_leader_and_the_tool_still_tracks_its_circle_s_poi
     );
     // e(t) = e(0)·exp(−10 t) for a hard equality at gain 10 (explicit Euler
     // at 2 ms: (1 − 0.02)^k): below 1e-6 from 1.5 s on.
-    let worst = (0..t.len())
-        .filter(|&i| t[i] >= 1.5)
-        .map(|i| gap(i).abs())
-        .fold(0.0, nan_max);
+    let worst = worst_from(&t, 1.5, |i| gap(i).abs());
     assert!(worst < 1e-6, "coupling error {worst:e} after 1.5 s");
     // The coupling takes the wrist roll's freedom, not the tool's position:
     // 2.75e-5 m at most from 2 s on (2.24e-5 uncoupled, whole pose).
     let residual = s.column("arm/tool/residual").unwrap();
-    let late = (0..t.len()).filter(|&i| t[i] >= 2.0).map(|i| residual[i]);
-    assert!(late.fold(0.0, nan_max) < 1e-4);
+    let late = worst_from(&t, 2.0, |i| residual[i]);
+    assert!(late < 1e-4);
 }
 
 #[test]
@@ -720,11 +725,7 @@ fn a_distance_limit_keeps_the_tool_within_reach_of_the_base_where_the_circle_lea
         assert!((tool[i].translation.norm() - d[i]).abs() < 1e-9, "row {i}");
     }
     assert!(d[0] > 0.70, "it starts beyond the limit: {}", d[0]);
-    let late: Vec<f64> = (0..t.len())
-        .filter(|&i| t[i] >= 3.0)
-        .map(|i| d[i])
-        .collect();
-    let farthest = late.iter().copied().fold(0.0, nan_max);
+    let farthest = worst_from(&t, 3.0, |i| d[i]);
     assert!(farthest <= 0.65 + 1e-6, "{farthest}");
     assert!(farthest >= 0.65 - 1e-4, "the limit binds: {farthest}");
 }
@@ -755,17 +756,11 @@ fn a_tool_that_looks_at_a_point_keeps_its_axis_on_it_while_it_moves() {
         "it starts off: {}",
         angle(&poses[0])
     );
-    let worst = (0..t.len())
-        .filter(|&i| t[i] >= 2.0)
-        .map(|i| angle(&poses[i]))
-        .fold(0.0, nan_max);
+    let worst = worst_from(&t, 2.0, |i| angle(&poses[i]));
     assert!(worst < 1e-4, "{worst} rad off the point after 2 s");
     let residual = out.series.column("arm/tool/residual").unwrap();
-    let late = (0..t.len()).filter(|&i| t[i] >= 2.0).map(|i| residual[i]);
-    assert!(
-        late.fold(0.0, nan_max) < 1e-4,
-        "the circle is still followed"
-    );
+    let late = worst_from(&t, 2.0, |i| residual[i]);
+    assert!(late < 1e-4, "the circle is still followed");
 }
 
 #[test]
@@ -787,10 +782,7 @@ fn a_tool_axis_aligned_with_a_direction_stays_aligned_while_it_moves() {
         "it starts off: {}",
         angle(&poses[0])
     );
-    let worst = (0..t.len())
-        .filter(|&i| t[i] >= 2.0)
-        .map(|i| angle(&poses[i]))
-        .fold(0.0, nan_max);
+    let worst = worst_from(&t, 2.0, |i| angle(&poses[i]));
     // 3.6e-6 at the end: Euler steps of a moving arm at 2 ms.
     assert!(worst < 2e-5, "{worst} rad off the direction after 2 s");
 }
@@ -822,10 +814,7 @@ fn region_constraints_cut_the_circle_where_it_leaves_them() {
         .map(|p| (p.translation.x + 0.3919).abs())
         .collect();
     assert!(x[0] > 0.09, "it starts outside: {}", x[0]);
-    let widest = (0..t.len())
-        .filter(|&i| t[i] >= 2.0)
-        .map(|i| x[i])
-        .fold(0.0, nan_max);
+    let widest = worst_from(&t, 2.0, |i| x[i]);
     assert!((0.07 - 1e-3..=0.07 + 1e-6).contains(&widest), "{widest}");
     // The cone about the vertical through the centre, apex 0.4879 m below
     // the plane: its 0.17 rad half angle (0.084 m at the plane) cuts the
@@ -846,9 +835,6 @@ fn region_constraints_cut_the_circle_where_it_leaves_them() {
         .collect();
     // 6.8e-5 rad over: each 2 ms Euler step along the curved boundary leaks
     // outward (κ v² Δt²/2) until the gain's pull (k γ Δt) balances it.
-    let widest = (0..t.len())
-        .filter(|&i| t[i] >= 2.0)
-        .map(|i| angle[i])
-        .fold(0.0, nan_max);
+    let widest = worst_from(&t, 2.0, |i| angle[i]);
     assert!((0.17 - 1e-3..=0.17 + 1e-4).contains(&widest), "{widest}");
 }
