@@ -1,4 +1,6 @@
-//! A task written from scratch — not in the library — end to end: checked
+//! A task written from scratch end to end — the distance between two frames,
+//! which the library now also has (`Distance`, with bounds): the point here
+//! is how a task of your own is written, checked
 //! against finite differences, used in a stage and solved, then registered
 //! under a name and used in a RON spec like a library task. The name is the
 //! spec's (`squeeze`): reports, CSV columns and the summary all use it.
