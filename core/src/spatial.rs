@@ -155,6 +155,18 @@ impl Mul for Pose {
     }
 }
 
+/// `v` as a unit vector, computed without overflow or underflow (scaled by
+/// its largest entry first, so `[0, 0, 1e200]` is `z`); `None` when `v` is
+/// zero or not finite.
+pub fn unit_vector(v: &Vector3<f64>) -> Option<Vector3<f64>> {
+    // (amax skips a NaN; every entry is checked first)
+    let largest = v.amax();
+    (v.iter().all(|x| x.is_finite()) && largest > 0.0).then(|| {
+        let scaled = v / largest;
+        scaled / scaled.norm()
+    })
+}
+
 /// Stacks two 3-vectors into a 6-vector `[a; b]`.
 pub fn stack(a: &Vector3<f64>, b: &Vector3<f64>) -> Vector6<f64> {
     Vector6::new(a.x, a.y, a.z, b.x, b.y, b.z)
@@ -330,6 +342,20 @@ pub fn quaternion_error(actual: &Rotation3<f64>, desired: &Rotation3<f64>) -> Ve
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn unit_vector_scales_first_and_refuses_zero_and_non_finite() {
+        assert_eq!(
+            unit_vector(&Vector3::new(0.0, 0.0, 1e200)),
+            Some(Vector3::z())
+        );
+        let u = unit_vector(&Vector3::new(1e-310, 1e-310, 0.0)).unwrap();
+        assert!((u.norm() - 1.0).abs() < 1e-15 && (u.x - u.y).abs() < 1e-15);
+        assert_eq!(unit_vector(&Vector3::zeros()), None);
+        // amax skips a NaN anywhere but last: each entry is checked.
+        assert_eq!(unit_vector(&Vector3::new(f64::NAN, 1.0, 0.0)), None);
+        assert_eq!(unit_vector(&Vector3::new(0.0, f64::INFINITY, 0.0)), None);
+    }
     use super::*;
     use crate::numeric::NanAmax;
     use proptest::prelude::*;

@@ -247,20 +247,15 @@ impl Iterator for Support<'_> {
     }
 }
 
-/// `axis` of joint `joint` as a unit vector, computed without overflow or
-/// underflow (scaled by its largest entry first, so 1e200 is a direction).
+/// `axis` of joint `joint` as a unit vector ([`crate::spatial::unit_vector`]),
+/// or which of the two errors it is.
 pub(crate) fn unit_axis(axis: &Vector3<f64>, joint: &str) -> Result<Vector3<f64>, KinematicsError> {
     if axis.iter().any(|v| !v.is_finite()) {
         return Err(KinematicsError::NonFinite(format!(
             "the axis of joint `{joint}`"
         )));
     }
-    let largest = axis.amax();
-    if largest == 0.0 {
-        return Err(KinematicsError::ZeroAxis(joint.to_string()));
-    }
-    let scaled = axis / largest;
-    Ok(scaled / scaled.norm())
+    crate::spatial::unit_vector(axis).ok_or_else(|| KinematicsError::ZeroAxis(joint.to_string()))
 }
 
 /// A tree of links and joints; see the module docs.

@@ -14,6 +14,7 @@
 
 use crate::buffer::JacobianBuffer;
 use nalgebra::{DMatrix, DVector, Vector3};
+use qpstack_core::spatial::unit_vector;
 use qpstack_core::task::{Context, Task, TaskError};
 use qpstack_core::world::Frame;
 
@@ -52,18 +53,16 @@ impl AxisAlign {
     /// `frame`'s `axis` (`'x'`, `'y'` or `'z'`) along `direction` (finite,
     /// non-zero; normalised here).
     pub fn new(frame: Frame, axis: char, direction: Vector3<f64>) -> Result<Self, TaskError> {
-        let largest = direction.amax();
-        if !(largest.is_finite() && largest > 0.0) {
-            return Err(TaskError::Invalid(format!(
+        let direction = unit_vector(&direction).ok_or_else(|| {
+            TaskError::Invalid(format!(
                 "the direction must be 3 finite numbers, not all 0, got {:?}",
                 direction.as_slice()
-            )));
-        }
-        let scaled = direction / largest;
+            ))
+        })?;
         Ok(Self {
             frame,
             axis: axis_index(axis)?,
-            direction: scaled / scaled.norm(),
+            direction,
             jacobian: JacobianBuffer::default(),
         })
     }

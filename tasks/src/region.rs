@@ -10,21 +10,18 @@
 use crate::buffer::JacobianBuffer;
 use nalgebra::{DMatrix, DVector, Vector3};
 use qpstack_core::constraint::Relation;
+use qpstack_core::spatial::unit_vector;
 use qpstack_core::task::{Context, Task, TaskError};
 use qpstack_core::world::Frame;
 
-/// `v` as a unit vector (scaled by its largest entry first, so no finite
-/// `v` overflows), or why not; `what` names it.
+/// `v` as a unit vector ([`unit_vector`]), or why not; `what` names it.
 fn unit(v: Vector3<f64>, what: &str) -> Result<Vector3<f64>, TaskError> {
-    let largest = v.amax();
-    if !(largest.is_finite() && largest > 0.0) {
-        return Err(TaskError::Invalid(format!(
+    unit_vector(&v).ok_or_else(|| {
+        TaskError::Invalid(format!(
             "{what} must be 3 finite numbers, not all 0, got {:?}",
             v.as_slice()
-        )));
-    }
-    let scaled = v / largest;
-    Ok(scaled / scaled.norm())
+        ))
+    })
 }
 
 fn finite(v: &[f64], what: &str) -> Result<(), TaskError> {

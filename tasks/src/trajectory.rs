@@ -10,22 +10,12 @@
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use qpstack_core::numeric::NanAmax;
-use qpstack_core::spatial::{rotation_log, stack, Pose, Twist};
+use qpstack_core::spatial::{rotation_log, stack, unit_vector, Pose, Twist};
 use std::f64::consts::TAU;
 use thiserror::Error;
 
 /// How far `RᵀR` may be from `I`, and `det R` from 1, for a valid rotation.
 const ROTATION_TOLERANCE: f64 = 1e-9;
-
-/// `v` as a unit vector, scaled by its largest entry first so that no
-/// finite `v` overflows; `None` for zero.
-fn unit(v: &Vector3<f64>) -> Option<Vector3<f64>> {
-    let largest = v.amax();
-    (largest > 0.0).then(|| {
-        let scaled = v / largest;
-        scaled / scaled.norm()
-    })
-}
 
 /// Below this sine of the angle between `start` and the normal, a circle's
 /// start direction counts as parallel to the normal.
@@ -229,10 +219,10 @@ impl Circle {
         }
         // Both scaled by their largest entry first: a normal of 1e200 is a
         // direction, not an overflow to infinity (which made the circle a line).
-        let Some(normal) = unit(&normal) else {
+        let Some(normal) = unit_vector(&normal) else {
             return bad("the plane normal is zero; give a non-zero normal, e.g. [0, 0, 1]".into());
         };
-        let Some(start) = unit(&start) else {
+        let Some(start) = unit_vector(&start) else {
             return bad(
                 "the start direction is zero; give a non-zero direction in the plane".into(),
             );
