@@ -109,6 +109,15 @@ impl ConstraintRule {
         })
     }
 
+    /// The same rule with gain `gain` (finite, ≥ 0).
+    pub fn with_gain(mut self, gain: f64) -> Result<Self, RuleError> {
+        if !(gain.is_finite() && gain >= 0.0) {
+            return Err(RuleError::Gain(gain));
+        }
+        self.gain = gain;
+        Ok(self)
+    }
+
     /// The same rule without the time feed-forward term.
     pub fn without_feed_forward(mut self) -> Self {
         self.feed_forward = false;

@@ -185,10 +185,11 @@ impl StageQp {
         // What each constraint contributes at this level.
         let role = |c: &Linearised, held: Option<&DVector<f64>>| match (c.weight, held) {
             (None, _) => Role::Rows,
+            (Some(_), _) if c.activation == 0.0 => Role::Later,
             (Some(_), Some(_)) if c.is_equality() => Role::Eliminated,
             (Some(_), Some(_)) => Role::HeldRows,
-            (Some(w), None) if c.level == level && c.is_equality() => Role::Cost(w),
-            (Some(w), None) if c.level == level => Role::SlackRows(w),
+            (Some(w), None) if c.level == level && c.is_equality() => Role::Cost(w * c.activation),
+            (Some(w), None) if c.level == level => Role::SlackRows(w * c.activation),
             _ => Role::Later,
         };
         let (mut rows, mut slacks) = (n, 0);
@@ -203,14 +204,14 @@ impl StageQp {
             }
         }
         let width = k + slacks;
+        // Over the level's soft tasks as given, switched off or not, so a
+        // switch changes no other task's damping.
         let lightest = self
             .constraints
             .iter()
             .enumerate()
-            .filter_map(|(i, c)| match role(c, held.get(i)) {
-                Role::Cost(w) | Role::SlackRows(w) => Some(w),
-                _ => None,
-            })
+            .filter(|&(i, c)| c.level == level && held.get(i).is_none())
+            .filter_map(|(_, c)| c.weight)
             .fold(None, |m: Option<f64>, w| Some(m.map_or(w, |m| m.min(w))));
         // ½zᵀ(2μI)z = μ‖z‖² with μ = w_min λ².
         let damping = 2.0 * self.damping * lightest.unwrap_or(1.0);
@@ -412,7 +413,7 @@ enum Role {
     Cost(f64),
     /// A soft inequality of this level: rows with a slack of this weight.
     SlackRows(f64),
-    /// A lower level's: not yet present.
+    /// A lower level's (not yet present), or switched off.
     Later,
 }
 
@@ -794,6 +795,43 @@ mod tests {
             .clone()
             - plain.qp(1, &held, &x_star).unwrap().problem.p();
         assert!((added - DMatrix::identity(2, 2) * 0.02).nan_amax() < 1e-15);
+    }
+
+    #[test]
+    fn an_activation_scales_the_weight_and_zero_removes_the_task_but_not_its_damping() {
+        let mut s = stage_qp();
+        s.damping = 0.01;
+        // Both soft tasks at level 0, the inequality of weight 3 the heavier.
+        s.constraints[1].level = 0;
+        let at = |s: &StageQp| s.qp(0, &Held::none(3), &DVector::zeros(3)).unwrap();
+        let mut half = s.clone();
+        half.constraints[1].activation = 0.5;
+        let mut weighed = s.clone();
+        weighed.constraints[1].weight = Some(1.5);
+        // 0.5 · 3 = 1.5 < 2: the lightest as given stays 2, the slack costs 2 · 1.5.
+        let (h, w) = (at(&half), at(&weighed));
+        assert_eq!(h.problem.p()[(3, 3)], 3.0);
+        let damping = h.problem.p() - w.problem.p();
+        let mut expected = DMatrix::zeros(4, 4);
+        for j in 0..3 {
+            expected[(j, j)] = 2.0 * 0.01 * (2.0 - 1.5);
+        }
+        assert!(
+            (damping - expected).nan_amax() < 1e-15,
+            "damped with w_min = 2"
+        );
+        // Off: no slack and no row, the damping that of the task on.
+        let mut off = s.clone();
+        off.constraints[1].activation = 0.0;
+        let mut removed = s.clone();
+        removed.constraints.remove(1);
+        let removed_qp = removed.qp(0, &Held::none(2), &DVector::zeros(3)).unwrap();
+        let off_qp = at(&off);
+        assert_eq!(off_qp.problem.n(), 3);
+        assert_eq!(off_qp.problem.m(), removed_qp.problem.m());
+        assert_eq!(off_qp.problem.p(), removed_qp.problem.p());
+        assert_eq!(off_qp.problem.a(), removed_qp.problem.a());
+        assert_eq!(off_qp.problem.q(), removed_qp.problem.q());
     }
 
     #[test]

@@ -27,8 +27,10 @@ pub struct Linearised {
     pub upper: DVector<f64>,
     /// The relation.
     pub relation: Relation,
-    /// Slack weight (`None`: hard).
+    /// Slack weight (`None`: hard), as given.
     pub weight: Option<f64>,
+    /// The factor on the weight (0: the constraint is off).
+    pub activation: f64,
     /// Priority level.
     pub level: usize,
 }
@@ -45,6 +47,7 @@ impl Linearised {
             upper: DVector::zeros(dim),
             relation: Relation::Equal,
             weight: None,
+            activation: 1.0,
             level: 0,
         }
     }
@@ -206,6 +209,7 @@ pub(super) fn linearise(
     lin.desired.copy_from(&c.desired);
     lin.relation = c.rule.relation();
     lin.weight = c.rule.slack_weight();
+    lin.activation = c.activation;
     lin.level = c.level;
     Ok(())
 }

@@ -67,6 +67,9 @@ pub struct Constraint {
     pub desired: DVector<f64>,
     /// Priority level: 0 is the highest.
     pub level: usize,
+    /// The factor on a soft constraint's weight (1 as given; 0 switches it
+    /// off): set with [`Stage::set_activation`].
+    activation: f64,
 }
 
 impl Constraint {
@@ -81,6 +84,7 @@ impl Constraint {
             rule,
             desired,
             level: 0,
+            activation: 1.0,
         }
     }
 
@@ -109,6 +113,11 @@ impl Constraint {
     pub fn at_level(mut self, level: usize) -> Self {
         self.level = level;
         self
+    }
+
+    /// The factor on its weight ([`Stage::set_activation`]).
+    pub fn activation(&self) -> f64 {
+        self.activation
     }
 }
 
@@ -345,6 +354,55 @@ impl Stage {
     /// The task of constraint `index`, to change its parameters between ticks.
     pub fn task_mut(&mut self, index: usize) -> Option<&mut dyn Task> {
         Some(self.constraints.get_mut(index)?.task.as_mut())
+    }
+
+    /// Scales soft constraint `index`'s weight by `activation` (finite,
+    /// ≥ 0; 1 restores it) from the next build on. At 0 the constraint is
+    /// off: it adds no rows, no cost and no held slack, and its level keeps
+    /// the damping it has with the constraint on, so switching one task
+    /// changes nothing else. A hard constraint is refused (it has no weight
+    /// to scale).
+    pub fn set_activation(&mut self, index: usize, activation: f64) -> Result<(), StageError> {
+        let stage = self.name.clone();
+        let c = self.constraint_at(index)?;
+        let reason = if c.rule.slack_weight().is_none() {
+            Some("it is hard: only a soft task (with a weight) can be switched".to_string())
+        } else if !(activation.is_finite() && activation >= 0.0) {
+            Some(format!(
+                "the activation must be finite and ≥ 0, got {activation}"
+            ))
+        } else {
+            None
+        };
+        if let Some(reason) = reason {
+            return Err(StageError::Layout {
+                stage,
+                reason: format!("task `{}`: {reason}", c.name),
+            });
+        }
+        c.activation = activation;
+        Ok(())
+    }
+
+    /// Sets constraint `index`'s gain `k` (finite, ≥ 0) from the next build on.
+    pub fn set_gain(&mut self, index: usize, gain: f64) -> Result<(), StageError> {
+        let stage = self.name.clone();
+        let c = self.constraint_at(index)?;
+        c.rule = c.rule.with_gain(gain).map_err(|e| StageError::Layout {
+            stage,
+            reason: format!("task `{}`: {e}", c.name),
+        })?;
+        Ok(())
+    }
+
+    fn constraint_at(&mut self, index: usize) -> Result<&mut Constraint, StageError> {
+        let stage = self.name.clone();
+        self.constraints
+            .get_mut(index)
+            .ok_or_else(|| StageError::NoTask {
+                stage,
+                task: format!("#{index}"),
+            })
     }
 
     /// Adds a constraint; a second one of the same name is refused, and so
@@ -658,7 +716,7 @@ impl Stage {
             }
             level_qp.decision_into(&solution.x, x);
             for (i, c) in built.constraints.iter().enumerate() {
-                if c.weight.is_some() && c.level == level {
+                if c.weight.is_some() && c.level == level && c.activation > 0.0 {
                     held.hold(i, c, x);
                 }
             }
