@@ -115,6 +115,12 @@ pub trait Task: Send {
     fn set_target(&mut self, _pose: &Pose, _twist: &Twist) -> Result<(), TaskError> {
         Err(TaskError::NoTarget)
     }
+    /// Called when a program switches the task on: a task that holds a
+    /// relation as it was when made (a grasp's closed loop, a gripper's
+    /// place on the virtual chain) takes it as it is now. Default: nothing.
+    fn restart(&mut self, _ctx: &Context) -> Result<(), TaskError> {
+        Ok(())
+    }
     /// Called once per tick before evaluation, for tasks that keep state
     /// (a grasp offset taken at the start, a reference restarted at the
     /// current pose). Default: nothing.

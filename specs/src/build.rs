@@ -34,6 +34,8 @@ pub struct Built {
     pub grasp: Option<Grasp>,
     /// Virtual chains that follow the grasp's `F_v`.
     pub following: Vec<ChainId>,
+    /// The program of the spec's `phases` (none without).
+    pub program: Option<crate::program::Program>,
 }
 
 /// Builds the spec's world and stages, custom tasks from `registry`.
@@ -122,6 +124,15 @@ fn build_loaded(loaded: &LoadedSpec, registry: &Registry) -> Result<Built, SpecE
         .filter_map(|(id, f)| f.then_some(id))
         .collect();
     let (bodies, world_bodies) = collision_bodies(loaded, &tree)?;
+    let c = &spec.collision;
+    once(
+        loaded,
+        "body",
+        c.bodies
+            .iter()
+            .chain(&c.world)
+            .filter_map(|b| b.name.as_ref()),
+    )?;
     let res = Resolver {
         loaded,
         world: &world,
@@ -135,11 +146,13 @@ fn build_loaded(loaded: &LoadedSpec, registry: &Registry) -> Result<Built, SpecE
     if stages.is_empty() {
         return Err(loaded.error("stages", "a spec needs at least one stage".into(), None));
     }
+    let program = crate::program::plan(&res, &stages)?;
     Ok(Built {
         world,
         stages,
         grasp,
         following,
+        program,
     })
 }
 
@@ -433,7 +446,7 @@ fn clear_at_start(
 }
 
 /// Each of `names` (of `what`s) once; the second of a pair is located.
-fn once<'a>(
+pub(crate) fn once<'a>(
     loaded: &LoadedSpec,
     what: &str,
     names: impl Iterator<Item = &'a String>,
@@ -746,7 +759,7 @@ fn task(
             clear_at_start(loaded, &here, t, &pairs, &task.proximities(world), damper)?;
             Box::new(task)
         }
-        TaskKind::Collision { links, .. } => {
+        TaskKind::Collision { links, bodies, .. } => {
             let tree = world.state.tree();
             let none = |what: &str| {
                 loaded.error(
@@ -772,12 +785,28 @@ fn task(
             if robot.is_empty() {
                 return Err(none("robot bodies"));
             }
-            if res.world_bodies.is_empty() {
+            let specs = &loaded.spec.collision.world;
+            let mut kept = Vec::new();
+            for (i, b) in res.world_bodies.iter().enumerate() {
+                let name = specs.get(i).and_then(|s| s.name.as_deref());
+                if bodies
+                    .as_ref()
+                    .is_none_or(|n| name.is_some_and(|m| n.iter().any(|x| x == m)))
+                {
+                    kept.push(b.clone());
+                }
+            }
+            for n in bodies.iter().flatten() {
+                if !specs.iter().any(|s| s.name.as_deref() == Some(n)) {
+                    let named = specs.iter().filter_map(|s| s.name.as_deref());
+                    return Err(loaded.unknown("world body", n, named));
+                }
+            }
+            if kept.is_empty() {
                 return Err(none("world bodies (`collision: (world: [...])`)"));
             }
             let damper = damper(loaded, &here, &t.kind)?.ok_or_else(|| none("damper"))?;
-            let task = lib::Collision::new(tree, robot, res.world_bodies.to_vec(), damper)
-                .map_err(task_error)?;
+            let task = lib::Collision::new(tree, robot, kept, damper).map_err(task_error)?;
             let pairs: Vec<_> = task
                 .pairs()
                 .iter()

@@ -2,7 +2,8 @@
 //! the given output streams so tests drive exactly what the binary runs.
 //!
 //! Exit codes: 0 — done, every tick solved; 3 — `run`, `compare` or `bench`
-//! completed but some ticks failed (the outputs are written and say which);
+//! completed but some ticks failed, or the spec's program did not reach a
+//! final phase (the outputs are written and say which);
 //! 130 — stopped by Ctrl-C at the end of a tick (what ran is written,
 //! `"complete": false`); 1 — an error (a bad spec, an unwritable folder, a
 //! failed `solve-qp`); 2 — bad usage.
@@ -52,7 +53,10 @@ impl Outcome {
     fn of(summaries: &[&runner::Summary]) -> Self {
         if summaries.iter().any(|s| !s.complete) {
             Outcome::Interrupted
-        } else if summaries.iter().any(|s| s.failed_ticks > 0) {
+        } else if summaries
+            .iter()
+            .any(|s| s.failed_ticks > 0 || s.program.as_ref().is_some_and(|p| !p.finished))
+        {
             Outcome::TicksFailed
         } else {
             Outcome::Done
@@ -465,6 +469,21 @@ fn print_summary(out: &mut dyn Write, o: &RunOutput, dir: &std::path::Path) -> s
         "  soft-limit violations {}; failed ticks {} of {}; degraded ticks {}",
         s.joint_limit_violations, s.failed_ticks, s.ticks, s.degraded_ticks
     )?;
+    if let Some(p) = &s.program {
+        for t in &p.transitions {
+            writeln!(
+                out,
+                "  t = {:.3} s: {} → {} ({})",
+                t.time, t.from, t.to, t.why
+            )?;
+        }
+        let end = match (&p.failure, p.finished) {
+            (Some(f), _) => format!("failed: {f}"),
+            (None, true) => "finished".to_string(),
+            (None, false) => "did not reach a final phase".to_string(),
+        };
+        writeln!(out, "  program: ended in phase `{}`, {end}", p.final_phase)?;
+    }
     if let Some(f) = &s.first_failure {
         writeln!(out, "  first failure at {f}")?;
     }

@@ -44,6 +44,7 @@
 
 use crate::build::build;
 use crate::load::{LoadedSpec, SpecError};
+use crate::program::{Program, ProgramError, Transition};
 use crate::registry::Registry;
 use nalgebra::{DVector, Rotation3};
 use qpstack_core::spatial::{Pose, Twist, Wrench};
@@ -94,6 +95,9 @@ pub enum ControllerError {
     /// The backend is not built into this program.
     #[error(transparent)]
     Backend(#[from] BackendError),
+    /// The program refused a request, or failed (a phase timed out).
+    #[error(transparent)]
+    Program(#[from] ProgramError),
 }
 
 /// A task of the controller, found once by name ([`Controller::target`]).
@@ -114,6 +118,8 @@ pub struct Tick {
     pub kinematics_time: Duration,
     /// Time of the whole tick.
     pub tick_time: Duration,
+    /// The index of the program's phase this tick ran (none without a program).
+    pub phase: Option<usize>,
     robot: std::ops::Range<usize>,
 }
 
@@ -124,6 +130,7 @@ impl Default for Tick {
             stack: StackResult::empty(),
             kinematics_time: Duration::ZERO,
             tick_time: Duration::ZERO,
+            phase: None,
             robot: 0..0,
         }
     }
@@ -171,6 +178,7 @@ pub struct Controller {
     chi: Vec<f64>,
     inputs: Inputs,
     initial: DVector<f64>,
+    program: Option<Program>,
 }
 
 impl Controller {
@@ -190,7 +198,14 @@ impl Controller {
             chi: Vec::new(),
             inputs: Inputs::at(0.0),
             initial,
+            program: None,
         }
+    }
+
+    /// Runs `program` over the stack: its phases switch the stack's tasks.
+    pub fn with_program(mut self, program: Program) -> Self {
+        self.program = Some(program);
+        self
     }
 
     /// Keeps virtual chain `chain` on the grasp's `F_v`: each tick its `χ`
@@ -213,12 +228,43 @@ impl Controller {
             stack.push(stage, solver);
         }
         let mut controller = Self::new(built.world, stack);
+        if let Some(program) = built.program {
+            controller = controller.with_program(program);
+        }
         if let Some(grasp) = built.grasp {
             for chain in built.following {
                 controller = controller.follow_grasp(chain, grasp);
             }
         }
         Ok(controller)
+    }
+
+    /// The program, if the controller runs one.
+    pub fn program(&self) -> Option<&Program> {
+        self.program.as_ref()
+    }
+
+    /// The name of the program's current phase (none without a program).
+    pub fn phase(&self) -> Option<&str> {
+        Some(self.program.as_ref()?.phase_name())
+    }
+
+    /// The program's transitions so far (none without a program).
+    pub fn transitions(&self) -> &[Transition] {
+        self.program.as_ref().map_or(&[], |p| p.transitions())
+    }
+
+    /// Enters phase `to` at the next tick, whatever the current phase's
+    /// transitions say; refused without a program or for an unknown phase.
+    pub fn request_transition(&mut self, to: &str) -> Result<(), ControllerError> {
+        let program = self
+            .program
+            .as_mut()
+            .ok_or_else(|| ProgramError::UnknownPhase {
+                name: to.to_string(),
+                phases: "none: the controller runs no program".into(),
+            })?;
+        Ok(program.request(to)?)
     }
 
     /// The virtual chains kept on a grasp's `F_v`, with their grasps.
@@ -476,6 +522,10 @@ impl Controller {
                 .map_err(ControllerError::Positions)?;
         }
         let kinematics_time = start.elapsed();
+        if let Some(program) = &mut self.program {
+            program.before(time, &self.world, &mut self.stack)?;
+            tick.phase = Some(program.phase());
+        }
         self.inputs = Inputs { time, wrench };
         let ctx = Context {
             world: &self.world,
@@ -492,6 +542,9 @@ impl Controller {
             self.last_velocities.copy_from(v);
         }
         self.last = Some(time);
+        if let Some(program) = &mut self.program {
+            program.after(time, &tick.stack, &self.world, &wrench)?;
+        }
         tick.kinematics_time = kinematics_time;
         tick.tick_time = start.elapsed();
         tick.robot = self.world.robot_columns();

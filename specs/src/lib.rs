@@ -36,6 +36,7 @@ pub mod output;
 #[cfg(feature = "cli")]
 pub mod plots;
 pub mod problem_file;
+pub mod program;
 #[cfg(feature = "cli")]
 pub mod record;
 pub mod registry;

@@ -2,7 +2,7 @@
 //! laid out once from the spec's structure, so the CSV header and every row
 //! come from the same list.
 //!
-//! Every run records `t`; each variable's position and velocity by name
+//! Every run records `t` (and, running a program, its `phase`); each variable's position and velocity by name
 //! (`q/<joint>`, `qd/<joint>`, virtual joints as `q/<chain>/<joint>`); each
 //! task's value, desired value, score and residual; each stage's status
 //! and solve time; the tick's times and whether it failed or degraded. The
@@ -38,6 +38,8 @@ pub struct Sample<'a> {
     pub velocities: &'a DVector<f64>,
     /// The tick, unless it failed.
     pub tick: Option<&'a Tick>,
+    /// The program's phase the tick ran in (none without a program).
+    pub phase: Option<usize>,
     /// The paper's dual-arm measures, where the spec has a grasp.
     pub arms: Option<&'a ArmMeasures>,
 }
@@ -130,6 +132,13 @@ impl Recorder {
         let tree = world.state.tree().clone();
         let width = world.width();
         let mut columns: Vec<(String, Extract)> = vec![("t".into(), Box::new(|s| s.t))];
+        if controller.program().is_some() {
+            // The index into `summary.json`'s `program.phases`.
+            columns.push((
+                "phase".into(),
+                Box::new(|s| s.phase.map_or(f64::NAN, |p| p as f64)),
+            ));
+        }
         if wrench {
             for (i, n) in ["h_fx", "h_fy", "h_fz", "h_tx", "h_ty", "h_tz"]
                 .iter()

@@ -146,6 +146,35 @@ impl Resolver<'_> {
         Ok(cols)
     }
 
+    /// A named collision body's frame (its shape's, on its link or in the
+    /// world), or else a frame alias or link.
+    pub fn place(&self, name: &str) -> Result<Frame, SpecError> {
+        let c = &self.loaded.spec.collision;
+        let named = c.bodies.iter().chain(&c.world);
+        match named.clone().find(|b| b.name.as_deref() == Some(name)) {
+            Some(b) => Ok(Frame::Link {
+                link: match &b.link {
+                    Some(l) => self.link(l)?,
+                    None => self.tree().root(),
+                },
+                offset: qpstack_core::Pose::from_xyz_rpy(
+                    b.position.map_or([0.0; 3], |p| p.0),
+                    b.rpy.map_or([0.0; 3], |r| r.0),
+                ),
+            }),
+            None => self.link(name).map(Frame::link).map_err(|e| {
+                let bodies: Vec<&str> = named.filter_map(|b| b.name.as_deref()).collect();
+                if bodies.is_empty() {
+                    e
+                } else {
+                    let mut valid = bodies;
+                    valid.extend(self.loaded.spec.frames.keys().map(String::as_str));
+                    self.loaded.unknown("body or frame", name, valid)
+                }
+            }),
+        }
+    }
+
     /// A frame of a task.
     pub fn frame(&self, f: &FrameSpec) -> Result<Frame, SpecError> {
         match f {

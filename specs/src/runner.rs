@@ -201,6 +201,7 @@ pub fn run(
             positions: &positions,
             velocities: &v,
             tick: tick.as_ref(),
+            phase: controller.program().map(|p| p.phase()),
             arms: arms.as_ref(),
         };
         let row = recorder.row(&sample);
@@ -331,6 +332,13 @@ pub fn run(
         tick_time_us: tick_times.percentiles(),
         complete: run_ticks == ticks,
         overrides: options.overrides.clone(),
+        program: controller.program().map(|p| ProgramCourse {
+            phases: p.phases().map(String::from).collect(),
+            transitions: p.transitions().to_vec(),
+            final_phase: p.phase_name().to_string(),
+            finished: p.finished(),
+            failure: p.failure().map(|e| e.to_string()),
+        }),
     };
     let world = controller.world();
     let limits = world

@@ -245,6 +245,25 @@ pub struct Summary {
     pub complete: bool,
     /// The `--set` overrides and the `--solver` the run was made with.
     pub overrides: Vec<String>,
+    /// The program's course, when the spec has `phases`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub program: Option<ProgramCourse>,
+}
+
+/// How a program went.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ProgramCourse {
+    /// The phases, in the spec's order (the `phase` column's indices).
+    pub phases: Vec<String>,
+    /// The transitions taken, in order.
+    pub transitions: Vec<crate::program::Transition>,
+    /// The phase the run ended in.
+    pub final_phase: String,
+    /// Whether that phase is final (it has no transition or timeout out).
+    pub finished: bool,
+    /// Why the program failed, if it did (a phase timed out).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub failure: Option<String>,
 }
 
 #[cfg(test)]

@@ -99,6 +99,12 @@ impl Task for ClosedLoopTranslation {
         3
     }
 
+    /// The grasp closes anew: `e2`'s position in `e1` held as it is now.
+    fn restart(&mut self, ctx: &Context) -> Result<(), TaskError> {
+        self.desired = ctx.world.state.relative_pose(self.e1, self.e2).translation;
+        Ok(())
+    }
+
     fn value(&self, ctx: &Context, out: &mut DVector<f64>) -> Result<(), TaskError> {
         let (p1, p2) = self.poses(ctx);
         Self::write_value(&p1, &p2, &self.desired, out);

@@ -175,6 +175,24 @@ impl Task for FrameTracking {
         Ok(())
     }
 
+    /// Following another frame, the relation is taken anew: the target's
+    /// offset on its link, or else the frame's own, so the error is zero now.
+    fn restart(&mut self, ctx: &Context) -> Result<(), TaskError> {
+        let Target::Frame(target) = &mut self.target else {
+            return Ok(());
+        };
+        let world = ctx.world;
+        let root = world.state.tree().root();
+        let frame = world.pose(&self.frame, root)?;
+        if let Frame::Link { link, offset } = target {
+            *offset = world.state.relative_pose(root, *link).inverse() * frame;
+        } else if let Frame::Link { link, offset } = &mut self.frame {
+            *offset =
+                world.state.relative_pose(root, *link).inverse() * world.pose(target, root)?;
+        }
+        Ok(())
+    }
+
     fn set_target(&mut self, pose: &Pose, twist: &Twist) -> Result<(), TaskError> {
         if matches!(self.target, Target::Frame(_)) {
             return Err(TaskError::NoTarget);

@@ -6,6 +6,11 @@ use qpstack_solvers::Backend;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
+mod phase;
+pub use phase::{
+    ConditionSpec, PhaseSpec, PhaseTargetSpec, QuantitySpec, TimeoutSpec, TransitionSpec,
+};
+
 /// A whole spec file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -40,6 +45,10 @@ pub struct Spec {
     /// What to simulate (only `run`, `compare` and `bench` need it).
     #[serde(default)]
     pub scenario: Option<ScenarioSpec>,
+    /// A program: phases, run one after another as their transitions fire
+    /// (default none: every task on throughout).
+    #[serde(default)]
+    pub phases: Vec<PhaseSpec>,
 }
 
 /// The robot model and its start.
@@ -101,6 +110,10 @@ pub struct CollisionSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BodySpec {
+    /// A name, by which a phase's target (`relative_to`) or a condition's
+    /// `Distance` refers to the body's frame (default none).
+    #[serde(default)]
+    pub name: Option<String>,
     /// The link it is on (robot bodies only).
     #[serde(default)]
     pub link: Option<String>,
@@ -438,6 +451,9 @@ pub enum TaskKind {
         /// Links whose bodies are kept out (default: every robot body).
         #[serde(default)]
         links: Option<Vec<String>>,
+        /// The named world bodies they are kept out of (default: every world body).
+        #[serde(default)]
+        bodies: Option<Vec<String>>,
         /// `d_s` (m).
         min_distance: f64,
         /// `d_i` (m).
