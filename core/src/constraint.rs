@@ -118,6 +118,15 @@ impl ConstraintRule {
         Ok(self)
     }
 
+    /// The same soft rule with slack weight `weight` (finite, > 0).
+    pub fn with_slack_weight(mut self, weight: f64) -> Result<Self, RuleError> {
+        if !(weight.is_finite() && weight > 0.0) {
+            return Err(RuleError::SlackWeight(weight));
+        }
+        self.slack_weight = Some(weight);
+        Ok(self)
+    }
+
     /// The same rule without the time feed-forward term.
     pub fn without_feed_forward(mut self) -> Self {
         self.feed_forward = false;

@@ -124,7 +124,8 @@ pub struct DualArm {
     grasp: Grasp,
     arms: [JointGroup; 2],
     carried: [Frame; 2],
-    start: Pose,
+    /// The grippers' relative pose when the grasp closed (none while open).
+    start: Option<Pose>,
     samples6: Vec<DVector<f64>>,
     samples3: Vec<DVector<f64>>,
 }
@@ -142,13 +143,29 @@ impl DualArm {
             grasp,
             arms: [group(grasp.e1, "arm 1"), group(grasp.e2, "arm 2")],
             carried: carried_midpoints(world, grasp.e1, grasp.e2),
-            start: world.state.relative_pose(grasp.e1, grasp.e2),
+            start: Some(world.state.relative_pose(grasp.e1, grasp.e2)),
             samples6: ball_samples(6, 4096),
             samples3: ball_samples(3, 4096),
         }
     }
 
-    /// The measures at `world` with velocities `v` (world width).
+    /// Whether the grasp is closed (its closed-loop error applies).
+    pub fn is_closed(&self) -> bool {
+        self.start.is_some()
+    }
+
+    /// Closes the grasp as it is at `world`: the closed-loop error counts from here.
+    pub fn close(&mut self, world: &World) {
+        self.start = Some(world.state.relative_pose(self.grasp.e1, self.grasp.e2));
+    }
+
+    /// Opens the grasp: no closed-loop error until it closes again.
+    pub fn open(&mut self) {
+        self.start = None;
+    }
+
+    /// The measures at `world` with velocities `v` (world width); the
+    /// closed-loop errors are NaN while the grasp is open.
     pub fn measure(&self, world: &World, v: &DVector<f64>) -> ArmMeasures {
         let s = &world.state;
         let g = &self.grasp;
@@ -202,9 +219,12 @@ impl DualArm {
             right_speed_spatial: spatial[1],
             left_speed_origin: origin[0],
             right_speed_origin: origin[1],
-            closed_loop_translation: (now.translation - self.start.translation).norm(),
-            closed_loop_rotation: rotation_log(&(self.start.rotation.inverse() * now.rotation))
-                .norm(),
+            closed_loop_translation: self
+                .start
+                .map_or(f64::NAN, |p| (now.translation - p.translation).norm()),
+            closed_loop_rotation: self.start.map_or(f64::NAN, |p| {
+                rotation_log(&(p.rotation.inverse() * now.rotation)).norm()
+            }),
         }
     }
 }

@@ -86,6 +86,8 @@ pub struct RecordedTask {
 pub struct Recorder {
     columns: Vec<(String, Extract)>,
     dual: Option<DualArm>,
+    /// Per program phase: whether the grasp's closed loops are on in it.
+    closed_in: Vec<bool>,
     tasks: Vec<RecordedTask>,
     limited: Vec<(usize, f64, f64)>,
 }
@@ -359,6 +361,7 @@ impl Recorder {
         Self {
             columns,
             dual: grasp.map(|g| DualArm::new(world, g)),
+            closed_in: closed_in(spec),
             tasks,
             limited,
         }
@@ -380,9 +383,24 @@ impl Recorder {
     }
 
     /// The paper's dual-arm measures at `world` with velocities `v`, where
-    /// the spec has a grasp.
-    pub fn arms(&self, world: &World, v: &DVector<f64>) -> Option<ArmMeasures> {
-        self.dual.as_ref().map(|d| d.measure(world, v))
+    /// the spec has a grasp. Running a program, in `phase`: the grasp
+    /// closes (its closed-loop error counts from there) when a phase with
+    /// its closed loops on begins, and is open in a phase without.
+    pub fn arms(
+        &mut self,
+        world: &World,
+        v: &DVector<f64>,
+        phase: Option<usize>,
+    ) -> Option<ArmMeasures> {
+        let dual = self.dual.as_mut()?;
+        if let Some(&closed) = phase.and_then(|p| self.closed_in.get(p)) {
+            match (closed, dual.is_closed()) {
+                (true, false) => dual.close(world),
+                (false, true) => dual.open(),
+                _ => {}
+            }
+        }
+        Some(dual.measure(world, v))
     }
 
     /// One row.
@@ -453,4 +471,35 @@ impl Timeseries {
             .filter_map(|c| Some((c.trim_end_matches(suffix).to_string(), self.column(c)?)))
             .collect()
     }
+}
+
+/// Per phase of `spec`'s program: whether every closed-loop task is on in
+/// it (listed in its `tasks`, or in no phase's).
+fn closed_in(spec: &Spec) -> Vec<bool> {
+    let names = |stage: &str, task: &str| [task.to_string(), format!("{stage}/{task}")];
+    let loops: Vec<[String; 2]> = spec
+        .stages
+        .iter()
+        .flat_map(|s| {
+            s.tasks
+                .iter()
+                .filter(|t| {
+                    matches!(
+                        t.kind,
+                        TaskKind::ClosedLoopOrientation | TaskKind::ClosedLoopTranslation
+                    )
+                })
+                .map(|t| names(&s.name, &t.name))
+        })
+        .collect();
+    let listed =
+        |p: &crate::spec::PhaseSpec, n: &[String; 2]| p.tasks.iter().any(|t| n.contains(t));
+    spec.phases
+        .iter()
+        .map(|p| {
+            loops
+                .iter()
+                .all(|n| listed(p, n) || spec.phases.iter().all(|q| !listed(q, n)))
+        })
+        .collect()
 }

@@ -140,7 +140,7 @@ pub fn run(
         Some(_) => Some(grasp_in(loaded, &tree, "grasp")?),
         None => None,
     };
-    let recorder = Recorder::new(spec, &controller, grasp, scenario.has_wrench);
+    let mut recorder = Recorder::new(spec, &controller, grasp, scenario.has_wrench);
     let folder = options.out.map(RunFolder::create).transpose()?;
     let mut stream = match &folder {
         Some(f) => Some(Stream::new(f.path(), &recorder.names())?),
@@ -193,7 +193,8 @@ pub fn run(
             }
         };
         world.positions_into(&mut positions);
-        let arms = recorder.arms(world, &v);
+        let phase = controller.program().map(|p| p.phase());
+        let arms = recorder.arms(world, &v, phase);
         let sample = Sample {
             t,
             wrench: &h,
@@ -201,7 +202,7 @@ pub fn run(
             positions: &positions,
             velocities: &v,
             tick: tick.as_ref(),
-            phase: controller.program().map(|p| p.phase()),
+            phase,
             arms: arms.as_ref(),
         };
         let row = recorder.row(&sample);

@@ -138,7 +138,7 @@ impl StageQp {
         let with_objectives = level >= self.objective_level;
         let n = self.n();
         let is_fixed = |i: usize, c: &Linearised| {
-            c.is_equality() && c.weight.is_some() && held.get(i).is_some()
+            c.is_equality() && c.weight.is_some() && c.activation >= 1.0 && held.get(i).is_some()
         };
         // Without held equalities x = z: the products with N = I are skipped.
         let reduced = self
@@ -186,6 +186,12 @@ impl StageQp {
         let role = |c: &Linearised, held: Option<&DVector<f64>>| match (c.weight, held) {
             (None, _) => Role::Rows,
             (Some(_), _) if c.activation == 0.0 => Role::Later,
+            // Being switched: held softly, at its weight, so a lower level
+            // moves continuously as it comes and goes.
+            (Some(w), Some(_)) if c.activation < 1.0 && c.is_equality() => {
+                Role::Cost(w * c.activation)
+            }
+            (Some(w), Some(_)) if c.activation < 1.0 => Role::SlackRows(w * c.activation),
             (Some(_), Some(_)) if c.is_equality() => Role::Eliminated,
             (Some(_), Some(_)) => Role::HeldRows,
             (Some(w), None) if c.level == level && c.is_equality() => Role::Cost(w * c.activation),
@@ -297,6 +303,9 @@ impl StageQp {
                     rs.b.copy_from(&c.lower);
                     if let Some(gx) = gx {
                         rs.b -= gx;
+                    }
+                    if let Some(nu) = held {
+                        rs.b -= nu;
                     }
                     q.rows_mut(0, k).gemv_tr(-2.0 * w, gn, &rs.b, 1.0);
                     continue;

@@ -29,7 +29,7 @@ pub struct Linearised {
     pub relation: Relation,
     /// Slack weight (`None`: hard), as given.
     pub weight: Option<f64>,
-    /// The factor on the weight (0: the constraint is off).
+    /// How far it is switched on, in `[0, 1]` (0: off).
     pub activation: f64,
     /// Priority level.
     pub level: usize,

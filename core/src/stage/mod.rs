@@ -67,8 +67,8 @@ pub struct Constraint {
     pub desired: DVector<f64>,
     /// Priority level: 0 is the highest.
     pub level: usize,
-    /// The factor on a soft constraint's weight (1 as given; 0 switches it
-    /// off): set with [`Stage::set_activation`].
+    /// How far a soft constraint is switched on, in `[0, 1]`:
+    /// [`Stage::set_activation`].
     activation: f64,
 }
 
@@ -115,7 +115,7 @@ impl Constraint {
         self
     }
 
-    /// The factor on its weight ([`Stage::set_activation`]).
+    /// How far it is switched on ([`Stage::set_activation`]).
     pub fn activation(&self) -> f64 {
         self.activation
     }
@@ -356,12 +356,14 @@ impl Stage {
         Some(self.constraints.get_mut(index)?.task.as_mut())
     }
 
-    /// Scales soft constraint `index`'s weight by `activation` (finite,
-    /// ≥ 0; 1 restores it) from the next build on. At 0 the constraint is
-    /// off: it adds no rows, no cost and no held slack, and its level keeps
-    /// the damping it has with the constraint on, so switching one task
-    /// changes nothing else. A hard constraint is refused (it has no weight
-    /// to scale).
+    /// Switches soft constraint `index` on (1), off (0) or part-way
+    /// (`activation` in `[0, 1]`) from the next build on. Part-way, its
+    /// weight is scaled by `activation` at its own level and, held, it stays
+    /// a cost of that weight at lower levels (not an exact equality), so
+    /// every level moves continuously while it comes and goes. Off, it adds
+    /// no rows, cost or held slack, and its level keeps the damping it has
+    /// with the constraint on. A hard constraint is refused (it has no
+    /// weight to scale).
     pub fn set_activation(&mut self, index: usize, activation: f64) -> Result<(), StageError> {
         let stage = self.name.clone();
         let c = self.constraint_at(index)?;
@@ -381,6 +383,24 @@ impl Stage {
             });
         }
         c.activation = activation;
+        Ok(())
+    }
+
+    /// Sets soft constraint `index`'s slack weight (finite, > 0) from the next build on.
+    pub fn set_weight(&mut self, index: usize, weight: f64) -> Result<(), StageError> {
+        let stage = self.name.clone();
+        let c = self.constraint_at(index)?;
+        let refused = |reason: String| StageError::Layout {
+            stage: stage.clone(),
+            reason: format!("task `{}`: {reason}", c.name),
+        };
+        if c.rule.slack_weight().is_none() {
+            return Err(refused("it is hard: it has no weight".into()));
+        }
+        c.rule = c
+            .rule
+            .with_slack_weight(weight)
+            .map_err(|e| refused(e.to_string()))?;
         Ok(())
     }
 

@@ -18,7 +18,7 @@ pub struct TaskReport {
     /// The slack `ν` the solution needs (zero for a satisfied constraint).
     pub slack: DVector<f64>,
     /// The score `‖w ν‖` of a soft task (`None` for a hard constraint,
-    /// which has no weighed slack).
+    /// which has no weighed slack, and for a task switched off).
     pub score: Option<f64>,
     /// How far `γ` is from satisfying `γ ⋈ γ_d` (0 when it does).
     pub residual: f64,
@@ -116,6 +116,10 @@ pub(super) fn report_into(c: &Linearised, x: &DVector<f64>, out: &mut TaskReport
     } else {
         out.value.copy_from(&c.value);
     }
-    out.score = c.weight.map(|w| w * out.slack.norm());
+    // A task switched off has no weighed slack; one part-way, its share.
+    out.score = c
+        .weight
+        .filter(|_| c.activation > 0.0)
+        .map(|w| w * c.activation * out.slack.norm());
     out.active = active;
 }

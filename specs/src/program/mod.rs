@@ -4,11 +4,11 @@
 //!
 //! A phase says which switched tasks are on, their weights, gains and
 //! targets. Entering one never makes the command jump:
-//! - a task's weight moves geometrically (the same time per decade) from
-//!   its value at entry to the phase's over the phase's `blend`, along a
-//!   smoothstep; a task switched on starts from [`FLOOR`] times its weight,
-//!   one switched off ends there, then is off ([`Stage::set_activation`]);
-//! - gains move linearly along the same smoothstep;
+//! - a task switched on comes in geometrically (the same time per decade)
+//!   from [`FLOOR`] to fully on over the phase's `blend`, along a
+//!   smoothstep; one switched off goes the same way down to the floor, then
+//!   is off ([`Stage::set_activation`]);
+//! - weights move geometrically too, gains linearly, along the same smoothstep;
 //! - a target moves from where the task's frame is at entry to the phase's
 //!   pose along a minimum-jerk path, its velocity fed forward.
 //!
@@ -80,11 +80,21 @@ pub struct Transition {
 /// A constraint of the stack: `(stage, index)`.
 pub(crate) type At = (usize, usize);
 
-/// A task whose weight or gain some phase changes.
+/// A task some phase switches, weighs or tunes.
 #[derive(Debug, Clone)]
 struct Tuned {
     at: At,
+    /// The task's own weight (none: a hard task, whose gain alone a phase changes).
+    weight: Option<f64>,
     /// The task's own gain.
+    gain: f64,
+}
+
+/// A tuned task's state: activation, weight, gain.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Setting {
+    on: f64,
+    weight: Option<f64>,
     gain: f64,
 }
 
@@ -135,10 +145,8 @@ struct Rule {
 #[derive(Debug, Clone)]
 struct Phase {
     name: String,
-    /// Per tuned task: the factor on its weight (0: off).
-    activation: Vec<f64>,
-    /// Per tuned task: its gain.
-    gain: Vec<f64>,
+    /// Per tuned task: on (1) or off (0), its weight and gain here.
+    settings: Vec<Setting>,
     targets: Vec<PhaseTarget>,
     blend: f64,
     rules: Vec<Rule>,
@@ -182,9 +190,9 @@ pub struct Program {
     tuned: Vec<Tuned>,
     current: usize,
     entered: f64,
-    /// Per tuned task, the weight factor and gain at entry and now.
-    from: Vec<(f64, f64)>,
-    now: Vec<(f64, f64)>,
+    /// Per tuned task, its setting at entry and now.
+    from: Vec<Setting>,
+    now: Vec<Setting>,
     moves: Vec<Move>,
     /// Per rule of the current phase: since when it has been converged.
     since: Vec<Option<f64>>,
@@ -197,7 +205,14 @@ pub struct Program {
 
 impl Program {
     fn new(phases: Vec<Phase>, tuned: Vec<Tuned>) -> Self {
-        let now: Vec<(f64, f64)> = tuned.iter().map(|t| (1.0, t.gain)).collect();
+        let now: Vec<Setting> = tuned
+            .iter()
+            .map(|t| Setting {
+                on: 1.0,
+                weight: t.weight,
+                gain: t.gain,
+            })
+            .collect();
         Self {
             phases,
             tuned,
@@ -275,7 +290,7 @@ impl Program {
             self.started = true;
             self.enter(0, t, world, stack)?;
             // The first phase holds from the first tick: nothing to blend from.
-            self.from.clone_from(&self.target_values());
+            self.from.clone_from(&self.phases[0].settings);
         } else if let Some((to, why)) = self.next.take() {
             self.log.push(Transition {
                 time: t,
@@ -292,13 +307,19 @@ impl Program {
             1.0
         };
         for (i, tuned) in self.tuned.iter().enumerate() {
-            let (a0, g0) = self.from[i];
-            let (a1, g1) = (phase.activation[i], phase.gain[i]);
-            let now = (geometric(a0, a1, s), g0 + s * (g1 - g0));
+            let (a, b) = (self.from[i], phase.settings[i]);
+            let now = Setting {
+                on: geometric(a.on, b.on, s),
+                weight: a.weight.zip(b.weight).map(|(a, b)| geometric(a, b, s)),
+                gain: a.gain + s * (b.gain - a.gain),
+            };
             if now != self.now[i] {
                 let stage = &mut stack.stages_mut()[tuned.at.0];
-                stage.set_activation(tuned.at.1, now.0)?;
-                stage.set_gain(tuned.at.1, now.1)?;
+                if let Some(w) = now.weight {
+                    stage.set_activation(tuned.at.1, now.on)?;
+                    stage.set_weight(tuned.at.1, w)?;
+                }
+                stage.set_gain(tuned.at.1, now.gain)?;
                 self.now[i] = now;
             }
         }
@@ -433,7 +454,7 @@ impl Program {
             inputs: &inputs,
         };
         for (i, tuned) in self.tuned.iter().enumerate() {
-            if self.now[i].0 == 0.0 && phase.activation[i] > 0.0 {
+            if self.now[i].on == 0.0 && phase.settings[i].on > 0.0 {
                 if let Some(task) = stack.stages_mut()[tuned.at.0].task_mut(tuned.at.1) {
                     task.restart(&ctx)
                         .map_err(|e| self.evaluation(e.to_string()))?;
@@ -474,15 +495,6 @@ impl Program {
         self.moves.retain(|m| moves.iter().all(|n| n.at != m.at));
         self.moves.extend(moves);
         Ok(())
-    }
-
-    fn target_values(&self) -> Vec<(f64, f64)> {
-        let p = &self.phases[self.current];
-        p.activation
-            .iter()
-            .copied()
-            .zip(p.gain.iter().copied())
-            .collect()
     }
 
     fn evaluation(&self, reason: String) -> ProgramError {

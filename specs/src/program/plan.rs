@@ -2,7 +2,7 @@
 //! found (with the closest valid one when not), every number in range,
 //! every phase reachable from the first. Each mistake is a located error.
 
-use super::{At, Condition, Phase, PhaseTarget, Program, Quantity, Rule, Tuned};
+use super::{At, Condition, Phase, PhaseTarget, Program, Quantity, Rule, Setting, Tuned};
 use crate::load::{LoadedSpec, SpecError};
 use crate::resolve::Resolver;
 use crate::spec::{ConditionSpec, PhaseSpec, QuantitySpec, TaskKind};
@@ -20,24 +20,28 @@ pub(crate) fn plan(res: &Resolver, stages: &[Stage]) -> Result<Option<Program>, 
     crate::build::once(loaded, "phase", phases.iter().map(|p| &p.name))?;
     let names: Vec<&str> = phases.iter().map(|p| p.name.as_str()).collect();
     let tasks = Tasks { loaded, stages };
-    // Every task a phase switches, weighs or tunes.
+    // Every task a phase switches, weighs or tunes; only soft tasks switch or weigh.
     let mut tuned: Vec<Tuned> = Vec::new();
     for p in phases {
-        let named = p.tasks.iter().chain(p.weights.keys()).chain(p.gains.keys());
-        for name in named {
+        let soft = p.tasks.iter().chain(p.weights.keys());
+        for (name, needs_weight) in soft
+            .map(|n| (n, true))
+            .chain(p.gains.keys().map(|n| (n, false)))
+        {
             let at = tasks.find(name)?;
+            let rule = &stages[at.0].constraints()[at.1].rule;
+            if needs_weight && rule.slack_weight().is_none() {
+                return Err(loaded.error(
+                    &format!("\"{name}\""),
+                    format!("phase `{}` switches or weighs `{name}`, a hard task", p.name),
+                    Some("give the task a `weight` (only soft tasks switch), or list it in no phase's `tasks` and `weights`".into()),
+                ));
+            }
             if tuned.iter().all(|t| t.at != at) {
-                let c = &stages[at.0].constraints()[at.1];
-                if c.rule.slack_weight().is_none() && !p.gains.contains_key(name) {
-                    return Err(loaded.error(
-                        &format!("\"{name}\""),
-                        format!("phase `{}` switches `{name}`, a hard task", p.name),
-                        Some("give the task a `weight` (only soft tasks switch), or list it in no phase".into()),
-                    ));
-                }
                 tuned.push(Tuned {
                     at,
-                    gain: c.rule.gain(),
+                    weight: rule.slack_weight(),
+                    gain: rule.gain(),
                 });
             }
         }
@@ -131,29 +135,26 @@ fn phase(
         .iter()
         .map(|n| tasks.find(n))
         .collect::<Result<_, _>>()?;
-    let mut activation = Vec::new();
-    let mut gain = Vec::new();
+    let mut settings = Vec::new();
     for t in tuned {
-        let c = &tasks.stages[t.at.0].constraints()[t.at.1];
         let weight = p
             .weights
             .iter()
             .find(|(n, _)| tasks.find(n).ok() == Some(t.at))
             .map(|(_, w)| number("a weight", *w, 0.0, true))
             .transpose()?;
-        let factor = match (weight, c.rule.slack_weight()) {
-            (Some(w), Some(own)) => w / own,
-            _ => 1.0,
-        };
-        let is_on = !switched.contains(&t.at) || on.contains(&t.at);
-        activation.push(if is_on { factor } else { 0.0 });
-        let k = p
+        let gain = p
             .gains
             .iter()
             .find(|(n, _)| tasks.find(n).ok() == Some(t.at))
             .map(|(_, k)| number("a gain", *k, 0.0, false))
             .transpose()?;
-        gain.push(k.unwrap_or(t.gain));
+        let is_on = !switched.contains(&t.at) || on.contains(&t.at);
+        settings.push(Setting {
+            on: if is_on { 1.0 } else { 0.0 },
+            weight: t.weight.map(|own| weight.unwrap_or(own)),
+            gain: gain.unwrap_or(t.gain),
+        });
     }
     let mut targets = Vec::new();
     for (name, target) in &p.targets {
@@ -264,8 +265,7 @@ fn phase(
     };
     Ok(Phase {
         name: p.name.clone(),
-        activation,
-        gain,
+        settings,
         targets,
         blend: p.blend,
         rules,
