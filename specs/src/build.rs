@@ -793,7 +793,7 @@ fn task(
                     .as_ref()
                     .is_none_or(|n| name.is_some_and(|m| n.iter().any(|x| x == m)))
                 {
-                    kept.push(b.clone());
+                    kept.push(*b);
                 }
             }
             for n in bodies.iter().flatten() {

@@ -11,6 +11,7 @@ mod generic_specs;
 mod kinematics_cmd;
 mod motion_measures;
 mod paper_claims;
+mod programs;
 mod properties;
 mod reliability;
 mod replay_page;

@@ -750,3 +750,125 @@ fn a_look_at_takes_one_point_or_one_target_and_an_axis_x_y_or_z() {
         assert!(err.contains(what), "{kind}: {err}");
     }
 }
+
+/// The line of the first `needle` in shipped spec `spec` (1-based).
+fn line_of(spec: &str, needle: &str) -> usize {
+    let text = shipped(spec);
+    text[..text.find(needle).unwrap()].matches('\n').count() + 1
+}
+
+#[test]
+fn a_transition_to_an_unknown_phase_names_the_closest() {
+    let err = check_broken_in(
+        "ur5e_pick_place.ron",
+        "phase-to",
+        "(to: \"descend\",",
+        "(to: \"decend\",",
+    );
+    assert!(
+        err.contains("unknown phase `decend`") && err.contains("write `\"descend\"` instead"),
+        "{err}"
+    );
+    let (line, _) = located(&err, "broken.ron");
+    assert_eq!(line, line_of("ur5e_pick_place.ron", "(to: \"descend\","));
+}
+
+#[test]
+fn a_phase_no_transition_leads_to_is_found_where_it_is_named() {
+    // `descend` now skips `hold`, which nothing else enters.
+    let err = check_broken_in(
+        "ur5e_pick_place.ron",
+        "unreachable",
+        "(to: \"hold\",",
+        "(to: \"lift\",",
+    );
+    assert!(
+        err.contains("phase `hold` can never be entered")
+            && err.contains("from the first phase, `approach`"),
+        "{err}"
+    );
+    let (line, _) = located(&err, "broken.ron");
+    assert_eq!(line, line_of("ur5e_pick_place.ron", "(name: \"hold\""));
+}
+
+#[test]
+fn a_condition_on_an_unknown_task_names_the_closest() {
+    let err = check_broken_in(
+        "ur5e_pick_place.ron",
+        "condition",
+        "Converged(tasks: [\"tool\"]",
+        "Converged(tasks: [\"tol\"]",
+    );
+    assert!(
+        err.contains("unknown task `tol`") && err.contains("write `\"tool\"` instead"),
+        "{err}"
+    );
+    let err = check_broken_in(
+        "pr2_reach_and_carry.ron",
+        "quantity",
+        "Converged(tasks: [\"reach_left\", \"reach_right\"], tolerance: 0.002, hold: 0.2)",
+        "Below(quantity: Residual(\"arms/reach_lef\"), value: 0.002)",
+    );
+    assert!(
+        err.contains("unknown task `arms/reach_lef`")
+            && err.contains("write `\"arms/reach_left\"` instead"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_phase_switches_only_soft_tasks_and_sets_only_track_targets() {
+    let err = check_broken_in(
+        "pr2_reach_and_carry.ron",
+        "hard",
+        "tasks: [\"drive\", ",
+        "tasks: [\"joint_limits\", \"drive\", ",
+    );
+    assert!(
+        err.contains("phase `reach` switches or weighs `joint_limits`, a hard task")
+            && err.contains("give the task a `weight`"),
+        "{err}"
+    );
+    let err = check_broken_in(
+        "pr2_reach_and_carry.ron",
+        "target",
+        "\"drive\": (relative_to",
+        "\"admittance\": (relative_to",
+    );
+    assert!(err.contains("which is no `Track` task"), "{err}");
+    let err = check_broken_in(
+        "ur5e_pick_place.ron",
+        "relative",
+        "relative_to: \"part\"",
+        "relative_to: \"prat\"",
+    );
+    assert!(
+        err.contains("unknown body or frame `prat`") && err.contains("write `\"part\"` instead"),
+        "{err}"
+    );
+    for (from, to, what) in [
+        (
+            "tolerance: 0.002, hold: 0.1",
+            "tolerance: 0, hold: 0.1",
+            "`tolerance` must be a finite number > 0",
+        ),
+        (
+            "timeout: (after: 6)",
+            "timeout: (after: -1)",
+            "`timeout`'s `after` must be",
+        ),
+        (
+            "(name: \"approach\", blend: 0,",
+            "(name: \"approach\", blend: -1,",
+            "`blend` must be",
+        ),
+        (
+            "(name: \"descend\",",
+            "(name: \"approach\",",
+            "two phases are called `approach`",
+        ),
+    ] {
+        let err = check_broken_in("ur5e_pick_place.ron", "numbers", from, to);
+        assert!(err.contains(what), "{to}: {err}");
+    }
+}

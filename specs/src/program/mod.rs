@@ -61,7 +61,13 @@ pub enum ProgramError {
     },
     /// A stage refused a weight or gain.
     #[error(transparent)]
-    Stage(#[from] StageError),
+    Stage(Box<StageError>),
+}
+
+impl From<StageError> for ProgramError {
+    fn from(e: StageError) -> Self {
+        Self::Stage(Box::new(e))
+    }
 }
 
 /// One transition taken.
@@ -113,7 +119,7 @@ struct PhaseTarget {
 /// A quantity a condition watches.
 #[derive(Debug, Clone)]
 enum Quantity {
-    Distance(Frame, Frame, String),
+    Distance(Box<[Frame; 2]>, String),
     Residual(At, String),
     Force,
     Torque,
@@ -389,7 +395,8 @@ impl Program {
                     below,
                 } => {
                     let (x, name) = match quantity {
-                        Quantity::Distance(a, b, name) => {
+                        Quantity::Distance(frames, name) => {
+                            let [a, b] = &**frames;
                             let root = world.state.tree().root();
                             let pose = |f: &Frame| {
                                 world

@@ -81,13 +81,15 @@ impl Tasks<'_> {
         match found[..] {
             [one] => Ok(one),
             [] => {
+                // Bare names where the name is given bare, else `stage/task`.
                 let all: Vec<String> = self
                     .stages
                     .iter()
                     .flat_map(|s| {
-                        s.constraints()
-                            .iter()
-                            .map(move |c| format!("{}/{}", s.name(), c.name))
+                        s.constraints().iter().map(move |c| match stage {
+                            None => c.name.clone(),
+                            Some(_) => format!("{}/{}", s.name(), c.name),
+                        })
                     })
                     .collect();
                 Err(self
@@ -275,9 +277,10 @@ fn phase(
 
 fn quantity(res: &Resolver, tasks: &Tasks, q: &QuantitySpec) -> Result<Quantity, SpecError> {
     Ok(match q {
-        QuantitySpec::Distance(a, b) => {
-            Quantity::Distance(res.place(a)?, res.place(b)?, format!("distance({a}, {b})"))
-        }
+        QuantitySpec::Distance(a, b) => Quantity::Distance(
+            Box::new([res.place(a)?, res.place(b)?]),
+            format!("distance({a}, {b})"),
+        ),
         QuantitySpec::Residual(name) => Quantity::Residual(tasks.find(name)?, name.clone()),
         QuantitySpec::Force => Quantity::Force,
         QuantitySpec::Torque => Quantity::Torque,
