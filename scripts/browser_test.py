@@ -209,6 +209,10 @@ def check_page(browser, page, screenshots):
             problems.append("%s: blank canvas (%d pixels drawn in the screenshot, %d by the page)"
                             % (where, count, status["nonblank"]))
         shots[when + "_print"] = print_
+        if status.get("phases"):
+            if not status.get("phase"):
+                problems.append("%s: a program's page shows no phase" % where)
+            shots[when + "_phase"] = status.get("phase")
         for e in browser.events:
             method, params = e.get("method"), e.get("params", {})
             if method == "Runtime.consoleAPICalled" and params.get("type") in ("error", "assert"):
@@ -222,8 +226,11 @@ def check_page(browser, page, screenshots):
                 requested = params["request"]["url"]
                 if requested.split("#")[0] != url:
                     problems.append("%s: network request %s" % (where, requested))
-        print("  %s: %d pixels drawn, %d frames, %d page errors"
-              % (where, count, status["frames"], len(status["errors"])))
+        print("  %s: %d pixels drawn, %d frames, %d page errors%s"
+              % (where, count, status["frames"], len(status["errors"]),
+                 ", phase %s" % status["phase"] if status.get("phase") else ""))
+    if shots.get("0_phase") and shots.get("0_phase") == shots.get("end_phase"):
+        problems.append("%s: the phase at t = end is the phase at t = 0 (%s)" % (page, shots["0_phase"]))
     if "0_print" in shots and "end_print" in shots and shots["0_print"] == shots["end_print"]:
         problems.append("%s: the scene at t = end is the scene at t = 0" % page)
     if screenshots and "end" in shots:

@@ -19,6 +19,7 @@
   const frames = D.t.length;
   const nLinks = D.links.length;
   status.frames = frames;
+  status.phases = (D.phases || []).length;
   const root = Math.max(0, D.parents.indexOf(null));
 
   // ---- small vector helpers ----
@@ -329,7 +330,10 @@
     frame = Math.max(0, Math.min(frames - 1, f));
     slider.value = String(frame);
     const t = frames ? D.t[frame] : 0;
-    clock.textContent = "t = " + t.toFixed(2) + " s (tick " + (frames ? D.tick[frame] : 0) + ")";
+    const phase = frames && D.phase ? D.phases[D.phase[frame]] : undefined;
+    clock.textContent = "t = " + t.toFixed(2) + " s (tick " + (frames ? D.tick[frame] : 0) + ")" +
+      (phase === undefined ? "" : ", phase " + phase);
+    status.phase = phase;
     warn.textContent = frames && D.failed[frame] ? "this tick failed: the robot was stopped" :
       (failedTicks ? failedTicks + " shown ticks failed" : "");
     draw(frame);

@@ -70,6 +70,7 @@ const COLOURS: [RGBColor; 10] = [
 const DASHES: [Option<(u32, u32)>; 4] = [None, Some((9, 5)), Some((2, 4)), Some((16, 5))];
 
 const LIMIT_COLOUR: RGBColor = RGBColor(90, 90, 90);
+const MARK_COLOUR: RGBColor = RGBColor(200, 90, 0);
 const WIDTH: u32 = 1100;
 const LEGEND_WIDTH: u32 = 270;
 const LEGEND_ROW: u32 = 18;
@@ -131,17 +132,29 @@ fn write_both(stem: &Path, svg: &str) -> Result<(), String> {
 /// A series with no finite value is left out, and so is a panel left with
 /// no series; a figure left with no panel is not written (returns false).
 pub fn figure(stem: &Path, title: &str, t: &[f64], panels: &[Panel]) -> Result<bool, String> {
-    figure_noted(stem, title, None, t, panels)
+    figure_noted(stem, title, &Notes::default(), t, panels)
 }
 
-/// [`figure`] with a note under the title (e.g. how many ticks failed).
+/// What a figure marks beyond its data.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Notes<'a> {
+    /// A note under the title (e.g. how many ticks failed).
+    pub note: Option<&'a str>,
+    /// `(time, label)` of each event, drawn as a vertical line through
+    /// every panel and labelled in the first (a program's transitions,
+    /// labelled with the phase entered).
+    pub marks: &'a [(f64, String)],
+}
+
+/// [`figure`] with [`Notes`].
 pub fn figure_noted(
     stem: &Path,
     title: &str,
-    note: Option<&str>,
+    notes: &Notes,
     t: &[f64],
     panels: &[Panel],
 ) -> Result<bool, String> {
+    let note = notes.note;
     fonts();
     let panels: Vec<Panel> = panels
         .iter()
@@ -171,7 +184,7 @@ pub fn figure_noted(
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (WIDTH, height)).into_drawing_area();
-        draw(root, title, note, head, t, &panels, &heights).map_err(|e| e.to_string())?;
+        draw(root, title, notes, head, t, &panels, &heights).map_err(|e| e.to_string())?;
     }
     write_both(stem, &svg)?;
     Ok(true)
@@ -261,7 +274,7 @@ fn shorten(s: &str, n: usize) -> String {
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     title: &str,
-    note: Option<&str>,
+    notes: &Notes,
     head: u32,
     t: &[f64],
     panels: &[Panel],
@@ -277,7 +290,7 @@ fn draw<DB: DrawingBackend>(
             .into_text_style(&root)
             .pos(centre),
     ))?;
-    if let Some(note) = note {
+    if let Some(note) = notes.note {
         root.draw(&Text::new(
             note.to_string(),
             (WIDTH as i32 / 2, 52),
@@ -293,7 +306,7 @@ fn draw<DB: DrawingBackend>(
         t.first().copied().unwrap_or(0.0),
         t.last().copied().unwrap_or(1.0),
     );
-    for (panel, &h) in panels.iter().zip(heights) {
+    for (k, (panel, &h)) in panels.iter().zip(heights).enumerate() {
         let (area, below) = rest.split_vertically(h);
         rest = below;
         let (plot, legend) = area.split_horizontally(WIDTH - LEGEND_WIDTH);
@@ -330,6 +343,27 @@ fn draw<DB: DrawingBackend>(
                 5,
                 LIMIT_COLOUR.stroke_width(1),
             ))?;
+        }
+        for (at, label) in notes.marks {
+            let (bottom, top) = (lo - pad, hi + pad);
+            chart.draw_series(DashedLineSeries::new(
+                [(*at, bottom), (*at, top)],
+                4,
+                4,
+                MARK_COLOUR.stroke_width(1),
+            ))?;
+            if k == 0 {
+                let style = ("sans-serif", 12)
+                    .into_font()
+                    .into_text_style(&plot)
+                    .color(&MARK_COLOUR)
+                    .pos(Pos::new(HPos::Left, VPos::Top));
+                chart.draw_series(std::iter::once(Text::new(
+                    format!(" {label}"),
+                    (*at, top),
+                    style,
+                )))?;
+            }
         }
         for (i, (_, values)) in panel.series.iter().enumerate() {
             let points: Vec<(f64, f64)> = t
@@ -399,6 +433,7 @@ pub fn plot_run(
     tasks: &[RecordedTask],
     limits: &[(String, f64, f64, f64)],
     grasp: bool,
+    marks: &[(f64, String)],
 ) -> Result<Vec<&'static str>, String> {
     let t = s.column("t").unwrap_or_default();
     let failed = s
@@ -421,7 +456,10 @@ pub fn plot_run(
             s.rows.len()
         )
     });
-    let note = note.as_deref();
+    let note = &Notes {
+        note: note.as_deref(),
+        marks,
+    };
     let mut written = Vec::new();
     let mut keep = |stem: &'static str, wrote: bool| {
         if wrote {
@@ -539,7 +577,7 @@ pub fn plot_run(
 fn task_figure(
     dir: &Path,
     name: &str,
-    note: Option<&str>,
+    note: &Notes,
     s: &Timeseries,
     tasks: &[RecordedTask],
     t: &[f64],
@@ -585,7 +623,7 @@ fn task_figure(
 fn joint_figure(
     dir: &Path,
     name: &str,
-    note: Option<&str>,
+    note: &Notes,
     s: &Timeseries,
     limits: &[(String, f64, f64, f64)],
     t: &[f64],
@@ -651,7 +689,10 @@ mod tests {
             s.push(vec![k as f64 * 0.1, 1.0, f64::NAN]);
         }
         let dir = scratch("failed");
-        assert_eq!(plot_run(&dir, "x", &s, &[], &[], false).unwrap(), ["tasks"]);
+        assert_eq!(
+            plot_run(&dir, "x", &s, &[], &[], false, &[]).unwrap(),
+            ["tasks"]
+        );
         let svg = std::fs::read_to_string(dir.join("tasks.svg")).unwrap();
         assert!(svg.contains("all 10 ticks failed: no data"), "{svg}");
         assert!(std::fs::read(dir.join("tasks.png"))

@@ -187,6 +187,12 @@ pub struct ReplayData {
     /// Tracking tasks' targets: the task and, per frame, its target's world
     /// position in units of 1 / [`POSITION_SCALE`] m (`None` on a failed tick).
     pub targets: Vec<(String, Vec<Option<[i64; 3]>>)>,
+    /// A program's phases (empty without one).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub phases: Vec<String>,
+    /// Per frame, the index into `phases` of the phase it ran in.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub phase: Vec<usize>,
 }
 
 /// `x` to four significant digits (the plot needs no more).
@@ -349,7 +355,19 @@ pub fn data(output: &RunOutput) -> Result<ReplayData, ReplayError> {
         Ok(i) => shown.iter().map(|&k| s.rows[k][i] > 0.5).collect(),
         Err(_) => vec![false; shown.len()],
     };
+    let phase = match column("phase") {
+        // The column holds phase indices, small whole numbers.
+        Ok(i) => shown.iter().map(|&k| s.rows[k][i] as usize).collect(),
+        Err(_) => Vec::new(),
+    };
+    let phases = output
+        .summary
+        .program
+        .as_ref()
+        .map_or_else(Vec::new, |p| p.phases.clone());
     Ok(ReplayData {
+        phases,
+        phase,
         spec: output.summary.spec.clone(),
         ticks,
         dt: output.summary.dt,

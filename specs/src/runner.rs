@@ -440,6 +440,13 @@ pub fn write_outputs(
         &output.tasks,
         &output.limits,
         output.grasp,
+        &output
+            .summary
+            .program
+            .iter()
+            .flat_map(|p| &p.transitions)
+            .map(|t| (t.time, t.to.clone()))
+            .collect::<Vec<_>>(),
     )
     .map_err(|e| output_error(dir, e))?;
     if replay {
