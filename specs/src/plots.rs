@@ -719,7 +719,7 @@ mod tests {
         ];
         let dir = scratch("continuous");
         let t = s.column("t").unwrap();
-        assert!(joint_figure(&dir, "x", None, &s, &limits, &t).unwrap());
+        assert!(joint_figure(&dir, "x", &Notes::default(), &s, &limits, &t).unwrap());
         let svg = std::fs::read_to_string(dir.join("joints.svg")).unwrap();
         // The legend names the elbow twice (both panels), the roll joint once.
         let named = |n: &str| svg.lines().filter(|l| l.trim() == n).count();
@@ -747,6 +747,70 @@ mod tests {
             })
             .filter(|points| points.len() > 2)
             .collect()
+    }
+
+    #[test]
+    fn a_mark_is_a_vertical_line_through_every_panel_labelled_in_the_first() {
+        let t: Vec<f64> = (0..101).map(|k| k as f64 / 100.0).collect();
+        let panel = |name: &str| Panel::new(name, "y", vec![(name.into(), t.clone())]);
+        let dir = scratch("marks");
+        let marks = [(0.25, "carry".to_string())];
+        let notes = Notes {
+            note: None,
+            marks: &marks,
+        };
+        assert!(figure_noted(&dir.join("f"), "f", &notes, &t, &[panel("a"), panel("b")]).unwrap());
+        let svg = std::fs::read_to_string(dir.join("f.svg")).unwrap();
+        // The series y = t is a diagonal: its pixel x at t = 0.25 is where the mark must be.
+        let line = &lines_in(&svg, style(0).0)[0];
+        let x = line[0].0 + 0.25 * (line[100].0 - line[0].0);
+        let stroke = format!(
+            "stroke=\"#{:02X}{:02X}{:02X}\"",
+            MARK_COLOUR.0, MARK_COLOUR.1, MARK_COLOUR.2
+        );
+        let dashes: Vec<&str> = svg
+            .lines()
+            .filter(|l| l.starts_with("<polyline") && l.contains(&stroke))
+            .collect();
+        assert!(dashes.len() > 10, "{} dashes", dashes.len());
+        for d in &dashes {
+            let points = d
+                .split("points=\"")
+                .nth(1)
+                .unwrap()
+                .split('"')
+                .next()
+                .unwrap();
+            for p in points.split_whitespace() {
+                let px: f64 = p.split_once(',').unwrap().0.parse().unwrap();
+                assert!((px - x).abs() <= 1.0, "a dash at x = {px}, the mark at {x}");
+            }
+        }
+        // Through both panels, named once.
+        let ys: Vec<f64> = dashes
+            .iter()
+            .flat_map(|d| {
+                d.split("points=\"")
+                    .nth(1)
+                    .unwrap()
+                    .split_whitespace()
+                    .next()
+            })
+            .map(|p| {
+                p.split_once(',')
+                    .unwrap()
+                    .1
+                    .trim_end_matches('"')
+                    .parse()
+                    .unwrap()
+            })
+            .collect();
+        let (top, bottom) = ys
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), y| (a.min(*y), b.max(*y)));
+        assert!(bottom - top > 300.0, "the dashes span {top}..{bottom} px");
+        let labels = svg.lines().filter(|l| l.trim() == "carry").count();
+        assert_eq!(labels, 1, "labelled once");
     }
 
     #[test]

@@ -288,7 +288,11 @@ fn pick_place_when(test: &str, when: &str) -> RunOutput {
     let from = "when: Converged(tasks: [\"tool\"], tolerance: 0.002, hold: 0.1))],\n         timeout: (after: 6)";
     assert!(text.contains(from));
     let path = scratch_dir(test).join("spec.ron");
-    let text = text.replacen(from, &format!("when: {when})],\n         timeout: (after: 6)"), 1);
+    let text = text.replacen(
+        from,
+        &format!("when: {when})],\n         timeout: (after: 6)"),
+        1,
+    );
     std::fs::write(&path, text).unwrap();
     let loaded = qpstack_specs::load::load_spec(&path, &[]).unwrap();
     run(&loaded, &Registry::new(), &RunOptions::default()).unwrap()
@@ -301,7 +305,10 @@ fn a_transition_fires_on_a_distance_or_the_time_in_its_phase() {
         "Below(quantity: Distance(\"tool\", \"part\"), value: 0.2)",
     );
     let first = &out.summary.program.as_ref().unwrap().transitions[0];
-    assert!(first.why.starts_with("distance(tool, part) 0.1"), "{first:?}");
+    assert!(
+        first.why.starts_with("distance(tool, part) 0.1"),
+        "{first:?}"
+    );
     assert!(first.why.ends_with("< 0.2"), "{first:?}");
     // The tool starts 0.49 m from the part and ends the approach 0.15 m above it.
     assert!((0.5..2.0).contains(&first.time), "{first:?}");
