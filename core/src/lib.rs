@@ -50,4 +50,4 @@ pub use tree::{JointKind, JointLimits, JointSpec, KinematicTree, LinkId, MimicSp
 pub use vkc::{
     virtual_end_effector, ExtendedChain, Grasp, VirtualChain, VirtualJoint, VirtualJointKind,
 };
-pub use world::{AttachedChain, ChainId, Frame, Variables, World};
+pub use world::{AttachedChain, ChainId, Frame, Place, PlaceId, Variables, World};

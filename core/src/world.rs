@@ -10,7 +10,7 @@
 
 use crate::error::KinematicsError;
 use crate::jacobian::{JacobianKind, JointGroup};
-use crate::spatial::{skew, Pose};
+use crate::spatial::{skew, Pose, Twist};
 use crate::state::KinematicState;
 use crate::tree::{JointLimits, LinkId};
 use crate::vkc::VirtualChain;
@@ -87,7 +87,39 @@ pub struct World {
     /// Per chain, `g_tv(χ)` and its origin-aligned `J_tv` in the attach
     /// frame, recomputed whenever `χ` changes (every task reads them).
     tips: Vec<(Pose, Matrix6xX<f64>)>,
+    places: Vec<Place>,
 }
+
+/// A place of the world a program moves between ticks (a part, an
+/// obstacle): its pose in the world and its twist `[v; ω]` (world axes,
+/// `v` the velocity of its origin), fed forward by the tasks that use it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Place {
+    /// Its name.
+    pub name: String,
+    /// Its pose in the world.
+    pub pose: Pose,
+    /// Its twist `[v; ω]` in world axes.
+    pub twist: Twist,
+}
+
+/// Refuses a place's pose beyond 10⁶ m, a NaN in it or a twist that is not finite.
+pub fn check_place(name: &str, pose: &Pose, twist: &Twist) -> Result<(), KinematicsError> {
+    let finite = pose.translation.iter().all(|v| v.abs() <= 1e6)
+        && pose.rotation.matrix().iter().all(|v| v.is_finite())
+        && twist.iter().all(|v| v.is_finite());
+    if finite {
+        Ok(())
+    } else {
+        Err(KinematicsError::NonFinite(format!(
+            "place `{name}`'s pose or twist"
+        )))
+    }
+}
+
+/// A place of a [`World`], by index.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct PlaceId(pub usize);
 
 impl World {
     /// A world of `state` and virtual chains `chains`.
@@ -102,7 +134,58 @@ impl World {
             chains,
             all,
             tips,
+            places: Vec::new(),
         })
+    }
+
+    /// Adds a place called `name` (unique) at `pose`, at rest.
+    pub fn add_place(&mut self, name: &str, pose: Pose) -> Result<PlaceId, KinematicsError> {
+        if self.places.iter().any(|p| p.name == name) {
+            return Err(KinematicsError::DuplicateName(name.to_string()));
+        }
+        self.places.push(Place {
+            name: name.to_string(),
+            pose: Pose::identity(),
+            twist: Twist::zeros(),
+        });
+        let id = PlaceId(self.places.len() - 1);
+        self.set_place(id, &pose, &Twist::zeros())
+            .inspect_err(|_| {
+                self.places.pop();
+            })?;
+        Ok(id)
+    }
+
+    /// The places, in the order added.
+    pub fn places(&self) -> &[Place] {
+        &self.places
+    }
+
+    /// The place called `name`.
+    pub fn place_id(&self, name: &str) -> Option<PlaceId> {
+        self.places.iter().position(|p| p.name == name).map(PlaceId)
+    }
+
+    /// Moves place `id` to `pose`, moving on with `twist` (world axes). A
+    /// NaN, a pose beyond 10⁶ m or a twist that is not finite is refused
+    /// and changes nothing.
+    pub fn set_place(
+        &mut self,
+        id: PlaceId,
+        pose: &Pose,
+        twist: &Twist,
+    ) -> Result<(), KinematicsError> {
+        let place = self
+            .places
+            .get_mut(id.0)
+            .ok_or_else(|| KinematicsError::FrameNotFound {
+                name: format!("place #{}", id.0),
+                closest: Vec::new(),
+            })?;
+        check_place(&place.name, pose, twist)?;
+        place.pose = *pose;
+        place.twist = *twist;
+        Ok(())
     }
 
     /// The virtual chains.

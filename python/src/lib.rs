@@ -462,7 +462,56 @@ impl Controller {
             }
         }
         out.set_item("tasks", tasks)?;
+        // The program's phase this tick ran in (None without a program).
+        let phase = tick
+            .phase
+            .and_then(|i| inner.program()?.phases().nth(i).map(String::from));
+        out.set_item("phase", phase)?;
         Ok(out)
+    }
+
+    /// The program's current phase (None without a program).
+    #[getter]
+    fn phase(&self) -> Option<String> {
+        let inner = self.inner.lock().unwrap_or_else(PoisonError::into_inner);
+        inner.phase().map(String::from)
+    }
+
+    /// The program's phases, in the spec's order (empty without a program).
+    #[getter]
+    fn phases(&self) -> Vec<String> {
+        let inner = self.inner.lock().unwrap_or_else(PoisonError::into_inner);
+        inner
+            .program()
+            .map_or_else(Vec::new, |p| p.phases().map(String::from).collect())
+    }
+
+    /// The transitions taken so far, each a dict `time`, `from`, `to`, `why`.
+    #[getter]
+    fn transitions<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        let inner = self.inner.lock().unwrap_or_else(PoisonError::into_inner);
+        inner
+            .transitions()
+            .iter()
+            .map(|t| {
+                let d = PyDict::new(py);
+                d.set_item("time", t.time)?;
+                d.set_item("from", &t.from)?;
+                d.set_item("to", &t.to)?;
+                d.set_item("why", &t.why)?;
+                Ok(d)
+            })
+            .collect()
+    }
+
+    /// Enters phase `to` at the next tick, whatever the current phase's
+    /// transitions say. Raises ControllerError without a program or for an
+    /// unknown phase.
+    fn request_transition(&mut self, to: &str) -> PyResult<()> {
+        let inner = exclusive(&mut self.inner);
+        inner
+            .request_transition(to)
+            .map_err(|e| controller_error(&e))
     }
 
     /// Sets the target of `task` (`"stage/task"`, or the task alone when
@@ -477,27 +526,7 @@ impl Controller {
         twist: &Bound<'_, PyAny>,
     ) -> PyResult<()> {
         let inner = exclusive(&mut self.inner);
-        let pose = if pose.is_instance_of::<PyTuple>() {
-            let (p, r): (Bound<'_, PyAny>, Bound<'_, PyAny>) = pose.extract()?;
-            let p = vector(&p, "pose position", Some(3))?;
-            let r = matrix(&r, "pose rotation", [Some(3), Some(3)])?;
-            (Vector3::from_column_slice(&p), r)
-        } else {
-            let m = matrix(pose, "pose", [Some(4), Some(4)])?;
-            let bottom = [m[(3, 0)], m[(3, 1)], m[(3, 2)], m[(3, 3)]];
-            if bottom != [0.0, 0.0, 0.0, 1.0] {
-                return Err(ControllerError::new_err(format!(
-                    "a 4x4 pose's bottom row must be [0, 0, 0, 1], got {bottom:?}"
-                )));
-            }
-            (
-                Vector3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]),
-                m.view((0, 0), (3, 3)).into_owned(),
-            )
-        };
-        let rotation =
-            Rotation3::from_matrix_unchecked(Matrix3::from_iterator(pose.1.iter().copied()));
-        let twist = Twist::from_column_slice(&vector(twist, "twist", Some(6))?);
+        let (pose, twist) = (pose_arg(pose)?, twist_arg(twist)?);
         let handle = match self.handles.get(task) {
             Some(h) => *h,
             None => {
@@ -507,7 +536,25 @@ impl Controller {
             }
         };
         inner
-            .set_target(handle, &Pose::new(rotation, pose.0), &twist)
+            .set_target(handle, &pose, &twist)
+            .map_err(|e| controller_error(&e))
+    }
+
+    /// Moves the named world body `name`: `pose` (as for `set_target`) in
+    /// the world at the next tick, moving on with `twist` = [v; ω] (world
+    /// axes), which the collision dampers feed forward; it replaces the
+    /// body's own `motion`. Raises ControllerError for an unknown body, a
+    /// NaN or a non-rotation, which change nothing.
+    fn set_body_pose(
+        &mut self,
+        name: &str,
+        pose: &Bound<'_, PyAny>,
+        twist: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
+        let inner = exclusive(&mut self.inner);
+        let (pose, twist) = (pose_arg(pose)?, twist_arg(twist)?);
+        inner
+            .set_body_pose(name, &pose, &twist)
             .map_err(|e| controller_error(&e))
     }
 
@@ -581,6 +628,36 @@ impl Controller {
         let b = backend(name)?;
         inner.set_backend(b).map_err(|e| controller_error(&e))
     }
+}
+
+/// A pose argument: a 4×4 homogeneous array or a tuple (position (3,),
+/// rotation (3, 3)). Its rotation is checked by the controller.
+fn pose_arg(pose: &Bound<'_, PyAny>) -> PyResult<Pose> {
+    let (p, r) = if pose.is_instance_of::<PyTuple>() {
+        let (p, r): (Bound<'_, PyAny>, Bound<'_, PyAny>) = pose.extract()?;
+        let p = vector(&p, "pose position", Some(3))?;
+        let r = matrix(&r, "pose rotation", [Some(3), Some(3)])?;
+        (Vector3::from_column_slice(&p), r)
+    } else {
+        let m = matrix(pose, "pose", [Some(4), Some(4)])?;
+        let bottom = [m[(3, 0)], m[(3, 1)], m[(3, 2)], m[(3, 3)]];
+        if bottom != [0.0, 0.0, 0.0, 1.0] {
+            return Err(ControllerError::new_err(format!(
+                "a 4x4 pose's bottom row must be [0, 0, 0, 1], got {bottom:?}"
+            )));
+        }
+        (
+            Vector3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]),
+            m.view((0, 0), (3, 3)).into_owned(),
+        )
+    };
+    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_iterator(r.iter().copied()));
+    Ok(Pose::new(rotation, p))
+}
+
+/// A twist argument: 6 floats `[v; ω]`.
+fn twist_arg(twist: &Bound<'_, PyAny>) -> PyResult<Twist> {
+    Ok(Twist::from_column_slice(&vector(twist, "twist", Some(6))?))
 }
 
 /// The controller of a `&mut self` call: pyo3 holds the call exclusive, so

@@ -16,7 +16,7 @@ use qpstack_core::stage::check_name;
 use qpstack_core::vkc::virtual_end_effector;
 use qpstack_core::{
     AttachedChain, Body, ChainId, Constraint, Frame, Grasp, KinematicState, KinematicTree,
-    Objective, Shape, Stage, Task, TaskError, VirtualChain, World,
+    Objective, PlaceId, Shape, Stage, Task, TaskError, VirtualChain, World,
 };
 use qpstack_robots::{by_name_with, default_options, load_urdf, UrdfOptions, SHIPPED};
 use qpstack_tasks as lib;
@@ -36,6 +36,8 @@ pub struct Built {
     pub following: Vec<ChainId>,
     /// The program of the spec's `phases` (none without).
     pub program: Option<crate::program::Program>,
+    /// The world's places that move on their own (named world bodies with a `motion`).
+    pub motions: Vec<(PlaceId, Trajectory)>,
 }
 
 /// Builds the spec's world and stages, custom tasks from `registry`.
@@ -116,7 +118,7 @@ fn build_loaded(loaded: &LoadedSpec, registry: &Registry) -> Result<Built, SpecE
         follows.push(c.follow_grasp);
         chains.push(AttachedChain { chain, attach, chi });
     }
-    let world = World::new(state, chains)
+    let mut world = World::new(state, chains)
         .map_err(|e| loaded.error("virtual_chains", e.to_string(), None))?;
     let following = world
         .chain_ids()
@@ -133,6 +135,7 @@ fn build_loaded(loaded: &LoadedSpec, registry: &Registry) -> Result<Built, SpecE
             .chain(&c.world)
             .filter_map(|b| b.name.as_ref()),
     )?;
+    let motions = places(loaded, &mut world, &world_bodies)?;
     let res = Resolver {
         loaded,
         world: &world,
@@ -153,7 +156,38 @@ fn build_loaded(loaded: &LoadedSpec, registry: &Registry) -> Result<Built, SpecE
         grasp,
         following,
         program,
+        motions,
     })
+}
+
+/// Every named world body becomes a place of `world`, at its pose; returns
+/// the motions of those that have one.
+fn places(
+    loaded: &LoadedSpec,
+    world: &mut World,
+    bodies: &[Body],
+) -> Result<Vec<(PlaceId, Trajectory)>, SpecError> {
+    let mut motions = Vec::new();
+    for (b, body) in loaded.spec.collision.world.iter().zip(bodies) {
+        let Some(name) = &b.name else {
+            if b.motion.is_some() {
+                return Err(loaded.error(
+                    "motion:",
+                    "a moving world body needs a `name`".into(),
+                    Some("add `name: \"...\"`, by which the controller moves it too".into()),
+                ));
+            }
+            continue;
+        };
+        let here = loaded.name_needle(name);
+        let id = world
+            .add_place(name, body.offset)
+            .map_err(|e| loaded.error(&here, format!("world body `{name}`: {e}"), None))?;
+        if let Some(m) = &b.motion {
+            motions.push((id, trajectory(loaded, &here, m, body.offset)?));
+        }
+    }
+    Ok(motions)
 }
 
 /// Each alias of `frames` names a link of `tree`, is no link's own name
@@ -786,14 +820,23 @@ fn task(
                 return Err(none("robot bodies"));
             }
             let specs = &loaded.spec.collision.world;
-            let mut kept = Vec::new();
+            let (mut kept, mut places) = (Vec::new(), Vec::new());
             for (i, b) in res.world_bodies.iter().enumerate() {
                 let name = specs.get(i).and_then(|s| s.name.as_deref());
                 if bodies
                     .as_ref()
                     .is_none_or(|n| name.is_some_and(|m| n.iter().any(|x| x == m)))
                 {
-                    kept.push(*b);
+                    // A named body is its place's: its shape in the place's frame.
+                    let place = name.and_then(|n| world.place_id(n));
+                    kept.push(match place {
+                        Some(_) => Body {
+                            offset: Pose::identity(),
+                            ..*b
+                        },
+                        None => *b,
+                    });
+                    places.push(place);
                 }
             }
             for n in bodies.iter().flatten() {
@@ -806,7 +849,9 @@ fn task(
                 return Err(none("world bodies (`collision: (world: [...])`)"));
             }
             let damper = damper(loaded, &here, &t.kind)?.ok_or_else(|| none("damper"))?;
-            let task = lib::Collision::new(tree, robot, kept, damper).map_err(task_error)?;
+            let task = lib::Collision::new(tree, robot, kept, damper)
+                .and_then(|t| t.with_places(world, &places))
+                .map_err(task_error)?;
             let pairs: Vec<_> = task
                 .pairs()
                 .iter()

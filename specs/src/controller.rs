@@ -51,9 +51,10 @@ use qpstack_core::spatial::{Pose, Twist, Wrench};
 use qpstack_core::stage::{Held, StackResult, StageError, TaskReport};
 use qpstack_core::vkc::virtual_end_effector;
 use qpstack_core::{
-    ChainId, Context, Grasp, Inputs, KinematicsError, QpProblem, Stack, TaskError, World,
+    ChainId, Context, Grasp, Inputs, KinematicsError, PlaceId, QpProblem, Stack, TaskError, World,
 };
 use qpstack_solvers::{Backend, BackendError};
+use qpstack_tasks::Trajectory;
 use std::time::{Duration, Instant};
 use thiserror::Error;
 
@@ -84,6 +85,9 @@ pub enum ControllerError {
     /// No task has this name, or it names several (give `stage/task`).
     #[error("{0}")]
     UnknownTask(String),
+    /// No named world body has this name, or its pose was refused.
+    #[error("{0}")]
+    UnknownBody(String),
     /// The task refused the target (a NaN, a non-rotation, a task without a target).
     #[error("task `{task}`: {source}")]
     Target {
@@ -179,6 +183,11 @@ pub struct Controller {
     inputs: Inputs,
     initial: DVector<f64>,
     program: Option<Program>,
+    /// The world's places that move: each on its trajectory, a constant
+    /// twist from the tick after a `set_body_pose`.
+    motions: Vec<(PlaceId, Trajectory)>,
+    /// Poses set since the last tick, taken up at the next.
+    moved: Vec<(PlaceId, Pose, Twist)>,
 }
 
 impl Controller {
@@ -199,6 +208,8 @@ impl Controller {
             inputs: Inputs::at(0.0),
             initial,
             program: None,
+            motions: Vec::new(),
+            moved: Vec::new(),
         }
     }
 
@@ -228,6 +239,7 @@ impl Controller {
             stack.push(stage, solver);
         }
         let mut controller = Self::new(built.world, stack);
+        controller.motions = built.motions;
         if let Some(program) = built.program {
             controller = controller.with_program(program);
         }
@@ -366,6 +378,38 @@ impl Controller {
             .into_owned())
     }
 
+    /// Moves the world body (the place) called `name`: `pose` in the
+    /// world at the next tick, moving on with `twist = [v; ω]` (world
+    /// axes), which the collision dampers feed forward. It replaces the
+    /// body's own `motion`. A NaN, a non-rotation or an unknown name is
+    /// refused and changes nothing.
+    pub fn set_body_pose(
+        &mut self,
+        name: &str,
+        pose: &Pose,
+        twist: &Twist,
+    ) -> Result<(), ControllerError> {
+        let places = self.world.places();
+        let id = self.world.place_id(name).ok_or_else(|| {
+            let names = places.iter().map(|p| p.name.as_str());
+            let closest = qpstack_core::error::closest_names(name, names.clone());
+            ControllerError::UnknownBody(format!(
+                "no named world body `{name}`{}",
+                match closest.first() {
+                    Some(c) => format!(": did you mean `{c}`?"),
+                    None => format!(" (bodies: {})", names.collect::<Vec<_>>().join(", ")),
+                }
+            ))
+        })?;
+        qpstack_tasks::Trajectory::validate_pose(pose)
+            .map_err(|e| ControllerError::UnknownBody(format!("body `{name}`: {e}")))?;
+        // Checked here as the next tick will, so a refusal changes nothing.
+        qpstack_core::world::check_place(name, pose, twist).map_err(ControllerError::Positions)?;
+        self.moved.retain(|m| m.0 != id);
+        self.moved.push((id, *pose, *twist));
+        Ok(())
+    }
+
     /// The `stage/task` name of `handle`.
     pub fn task_name(&self, handle: TaskHandle) -> String {
         let s = &self.stack.stages()[handle.stage];
@@ -477,6 +521,24 @@ impl Controller {
             .state
             .update(q)
             .map_err(ControllerError::Positions)?;
+        for (id, start, velocity) in self.moved.drain(..) {
+            self.motions.retain(|m| m.0 != id);
+            let from = time;
+            self.motions.push((
+                id,
+                Trajectory::Constant {
+                    start,
+                    velocity,
+                    from,
+                },
+            ));
+        }
+        for (id, motion) in &self.motions {
+            let (pose, twist) = motion.at(time);
+            self.world
+                .set_place(*id, &pose, &twist)
+                .map_err(ControllerError::Positions)?;
+        }
         // Virtual joints: integrate from the last tick, then re-synchronise.
         if let Some(previous) = self.last.take() {
             for i in 0..self.world.chains().len() {

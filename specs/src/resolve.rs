@@ -6,7 +6,8 @@
 use crate::load::{LoadedSpec, SpecError};
 use crate::spec::FrameSpec;
 use qpstack_core::{
-    Body, ChainId, Frame, Grasp, JointGroup, KinematicTree, LinkId, Variables, World,
+    Body, ChainId, Frame, Grasp, JointGroup, KinematicTree, KinematicsError, LinkId, Variables,
+    World,
 };
 use qpstack_tasks as lib;
 
@@ -49,6 +50,40 @@ pub(crate) fn grasp_in(
         e2: link_in(loaded, tree, &g.right)?,
         reference: link_in(loaded, tree, &g.reference)?,
     })
+}
+
+/// What a phase's target is relative to, or a distance is measured to.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Anchor {
+    /// A frame of the robot (a link, or a named body on one).
+    Frame(Frame),
+    /// A place of the world (a named world body), where it is at the time.
+    Place(qpstack_core::PlaceId),
+}
+
+impl Anchor {
+    /// Its pose in `reference`'s frame at `world`'s state.
+    pub fn pose(
+        &self,
+        world: &World,
+        reference: LinkId,
+    ) -> Result<qpstack_core::Pose, KinematicsError> {
+        match self {
+            Anchor::Frame(f) => world.pose(f, reference),
+            Anchor::Place(id) => {
+                let root = world.state.tree().root();
+                let place =
+                    world
+                        .places()
+                        .get(id.0)
+                        .ok_or_else(|| KinematicsError::FrameNotFound {
+                            name: format!("place #{}", id.0),
+                            closest: Vec::new(),
+                        })?;
+                Ok(world.state.relative_pose(reference, root) * place.pose)
+            }
+        }
+    }
 }
 
 /// Names resolved against a spec and its world at the initial configuration.
@@ -146,32 +181,41 @@ impl Resolver<'_> {
         Ok(cols)
     }
 
-    /// A named collision body's frame (its shape's, on its link or in the
-    /// world), or else a frame alias or link.
-    pub fn place(&self, name: &str) -> Result<Frame, SpecError> {
+    /// A named collision body (a named world body is a place of the world,
+    /// which moves) or else a frame alias or link.
+    pub fn anchor(&self, name: &str) -> Result<Anchor, SpecError> {
+        if let Some(id) = self.world.place_id(name) {
+            return Ok(Anchor::Place(id));
+        }
         let c = &self.loaded.spec.collision;
-        let named = c.bodies.iter().chain(&c.world);
-        match named.clone().find(|b| b.name.as_deref() == Some(name)) {
-            Some(b) => Ok(Frame::Link {
-                link: match &b.link {
-                    Some(l) => self.link(l)?,
-                    None => self.tree().root(),
-                },
+        let on_robot = c.bodies.iter().find(|b| b.name.as_deref() == Some(name));
+        match on_robot {
+            Some(b) => Ok(Anchor::Frame(Frame::Link {
+                // A robot body has a link (collision_bodies refused it otherwise).
+                link: self.link(b.link.as_deref().unwrap_or_default())?,
                 offset: qpstack_core::Pose::from_xyz_rpy(
                     b.position.map_or([0.0; 3], |p| p.0),
                     b.rpy.map_or([0.0; 3], |r| r.0),
                 ),
-            }),
-            None => self.link(name).map(Frame::link).map_err(|e| {
-                let bodies: Vec<&str> = named.filter_map(|b| b.name.as_deref()).collect();
-                if bodies.is_empty() {
-                    e
-                } else {
-                    let mut valid = bodies;
-                    valid.extend(self.loaded.spec.frames.keys().map(String::as_str));
-                    self.loaded.unknown("body or frame", name, valid)
-                }
-            }),
+            })),
+            None => self
+                .link(name)
+                .map(|l| Anchor::Frame(Frame::link(l)))
+                .map_err(|e| {
+                    let bodies: Vec<&str> = c
+                        .bodies
+                        .iter()
+                        .chain(&c.world)
+                        .filter_map(|b| b.name.as_deref())
+                        .collect();
+                    if bodies.is_empty() {
+                        e
+                    } else {
+                        let mut valid = bodies;
+                        valid.extend(self.loaded.spec.frames.keys().map(String::as_str));
+                        self.loaded.unknown("body or frame", name, valid)
+                    }
+                }),
         }
     }
 

@@ -24,11 +24,12 @@
 //! exact distance of a pair whose bounding spheres are `d_i` or more apart.
 
 use nalgebra::{DMatrix, DVector, Matrix6xX, Vector3};
-use qpstack_core::collision::{body_distance, Body, Proximity};
+use qpstack_core::collision::{distance, Body, Proximity};
 use qpstack_core::constraint::{ConstraintRule, Relation, RuleError};
+use qpstack_core::spatial::Pose;
 use qpstack_core::task::{Context, Task, TaskError};
 use qpstack_core::tree::{KinematicTree, LinkId};
-use qpstack_core::world::{Frame, World};
+use qpstack_core::world::{Frame, PlaceId, World};
 use std::cell::RefCell;
 
 /// The velocity damper's parameters, validated.
@@ -101,6 +102,9 @@ impl Damper {
 #[derive(Debug, Clone, PartialEq)]
 struct Pairs {
     bodies: Vec<Body>,
+    /// Per body, the world's place it moves with (its `offset` then in the
+    /// place's frame), if any.
+    places: Vec<Option<PlaceId>>,
     spheres: Vec<(Vector3<f64>, f64)>,
     pairs: Vec<(usize, usize)>,
     damper: Damper,
@@ -163,6 +167,7 @@ impl Pairs {
             })
             .collect();
         Ok(Self {
+            places: vec![None; bodies.len()],
             bodies,
             spheres,
             pairs,
@@ -171,24 +176,62 @@ impl Pairs {
         })
     }
 
+    /// The world pose of the frame body `k`'s offset is given in: its
+    /// place's, else its link's.
+    fn base(&self, world: &World, k: usize) -> Pose {
+        // A place id was checked against the world when it was given.
+        match self.places[k].and_then(|id| world.places().get(id.0)) {
+            Some(place) => place.pose,
+            None => world
+                .state
+                .relative_pose(world.state.tree().root(), self.bodies[k].link),
+        }
+    }
+
+    /// Body `k`'s proximity to body `l` at the world's current state.
+    fn proximity(&self, world: &World, k: usize, l: usize) -> Proximity {
+        let (a, b) = (&self.bodies[k], &self.bodies[l]);
+        let pose = |k: usize, body: &Body| self.base(world, k) * body.offset;
+        distance(&a.shape, &pose(k, a), &b.shape, &pose(l, b))
+    }
+
     /// The pair's exact proximity, or `None` when the broad phase shows
     /// `d ≥ d_i`: `‖c_a − c_b‖ − R_a − R_b ≥ d_i` for the bounding spheres.
     fn near(&self, world: &World, pair: usize) -> Option<(&Body, &Body, Proximity)> {
         let (i, j) = self.pairs[pair];
         let (a, b) = (&self.bodies[i], &self.bodies[j]);
-        let root = world.state.tree().root();
-        let centre = |k: usize, body: &Body| {
-            world
-                .state
-                .relative_pose(root, body.link)
-                .transform_point(&self.spheres[k].0)
-        };
-        let apart = (centre(i, a) - centre(j, b)).norm() - self.spheres[i].1 - self.spheres[j].1;
+        let centre = |k: usize| self.base(world, k).transform_point(&self.spheres[k].0);
+        let apart = (centre(i) - centre(j)).norm() - self.spheres[i].1 - self.spheres[j].1;
         if apart >= self.damper.influence_distance {
             return None;
         }
-        let p = body_distance(world, a, b);
+        let p = self.proximity(world, i, j);
         (p.distance < self.damper.influence_distance).then_some((a, b, p))
+    }
+
+    /// `∂γ/∂t`: row `k` is `nᵀ(v_a(p_a) − v_b(p_b))` for the velocities of
+    /// the witness points on bodies that move with a place (`v + ω × r`),
+    /// zero for a far pair.
+    fn time_derivative(&self, world: &World, out: &mut DVector<f64>) {
+        for k in 0..self.pairs.len() {
+            out[k] = 0.0;
+            let (i, j) = self.pairs[k];
+            let moving = |b: usize| self.places[b].and_then(|id| world.places().get(id.0));
+            if moving(i).is_none() && moving(j).is_none() {
+                continue;
+            }
+            let Some((_, _, p)) = self.near(world, k) else {
+                continue;
+            };
+            for (body, point, sign) in [(i, p.point_a, 1.0), (j, p.point_b, -1.0)] {
+                if let Some(place) = moving(body) {
+                    let v = place.twist.fixed_rows::<3>(0);
+                    let w = place.twist.fixed_rows::<3>(3);
+                    let at = v + w.cross(&(point - place.pose.translation));
+                    out[k] += sign * p.normal.dot(&at);
+                }
+            }
+        }
     }
 
     fn value(&self, ctx: &Context, out: &mut DVector<f64>) {
@@ -266,7 +309,7 @@ impl Pairs {
     fn proximities(&self, world: &World) -> Vec<Proximity> {
         self.pairs
             .iter()
-            .map(|&(i, j)| body_distance(world, &self.bodies[i], &self.bodies[j]))
+            .map(|&(i, j)| self.proximity(world, i, j))
             .collect()
     }
 }
@@ -382,15 +425,27 @@ macro_rules! damper_task {
                 self.pairs.gradient(ctx, None, out)
             }
 
-            /// Value and gradient from one proximity per pair (`∂γ/∂t = 0`).
+            fn time_derivative(
+                &self,
+                ctx: &Context,
+                out: &mut DVector<f64>,
+            ) -> Result<(), TaskError> {
+                self.pairs.time_derivative(ctx.world, out);
+                Ok(())
+            }
+
+            /// Value and gradient from one proximity per pair, and `∂γ/∂t`
+            /// from the places' twists.
             fn evaluate(
                 &self,
                 ctx: &Context,
                 value: &mut DVector<f64>,
                 gradient: &mut DMatrix<f64>,
-                _time_derivative: &mut DVector<f64>,
+                time_derivative: &mut DVector<f64>,
             ) -> Result<(), TaskError> {
-                self.pairs.gradient(ctx, Some(value), gradient)
+                self.pairs.gradient(ctx, Some(value), gradient)?;
+                self.pairs.time_derivative(ctx.world, time_derivative);
+                Ok(())
             }
         }
     };
@@ -456,6 +511,36 @@ impl Collision {
             pairs: Pairs::new(tree, bodies, pairs, damper)?,
             robot: n,
         })
+    }
+
+    /// The same task with world body `k` moving with place `places[k]`
+    /// of `world` (its pose then in the place's frame), where given: its
+    /// twist is fed forward as `∂γ/∂t`.
+    pub fn with_places(
+        mut self,
+        world: &World,
+        places: &[Option<PlaceId>],
+    ) -> Result<Self, TaskError> {
+        let n = self.world_bodies().len();
+        if places.len() != n {
+            return Err(TaskError::Invalid(format!(
+                "{} places for {n} world bodies",
+                places.len()
+            )));
+        }
+        if let Some(id) = places
+            .iter()
+            .flatten()
+            .find(|id| id.0 >= world.places().len())
+        {
+            return Err(TaskError::Invalid(format!(
+                "place #{} is not one of the world's {}",
+                id.0,
+                world.places().len()
+            )));
+        }
+        self.pairs.places[self.robot..].copy_from_slice(places);
+        Ok(self)
     }
 
     /// The robot's bodies.

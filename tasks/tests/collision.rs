@@ -471,3 +471,101 @@ fn cost_of_self_collision_on_the_pr2_arms() {
         println!("SelfCollision value + gradient, {dim} PR2 arm–arm and arm–torso pairs, {what}: {us:.1} µs");
     }
 }
+
+#[test]
+fn a_moving_place_feeds_its_twist_forward_as_the_distance_s_time_derivative() {
+    // The PR2's capsules against a box and a sphere carried by two places,
+    // each moving and turning: ∂γ/∂t against the distance's change as the
+    // places move on with their twists for ±h.
+    let mut worst: f64 = 0.0;
+    for seed in 0..SEEDS {
+        let mut w = common::pr2_world(seed);
+        let tree = w.state.tree().clone();
+        let robot = pr2_collision_bodies(&tree).unwrap();
+        let shapes = [
+            (
+                Pose::from_xyz_rpy([0.05, 0.0, 0.0], [0.2, 0.1, 0.3]),
+                Shape::Box {
+                    half_extents: Vector3::new(0.1, 0.2, 0.05),
+                },
+            ),
+            (
+                Pose::identity(),
+                Shape::Sphere {
+                    centre: Vector3::new(0.0, 0.05, 0.0),
+                    radius: 0.08,
+                },
+            ),
+        ];
+        let with: Vec<Body> = shapes
+            .iter()
+            .map(|(o, s)| Body::fixed(&tree, *o, *s).unwrap())
+            .collect();
+        let homes = [
+            Pose::from_xyz_rpy([0.7, 0.3, 0.8], [0.0, 0.3, 0.1]),
+            Pose::from_xyz_rpy([0.6, -0.4, 0.6], [0.4, 0.0, -0.2]),
+        ];
+        let twists = [
+            qpstack_core::Twist::new(0.1, -0.2, 0.05, 0.3, -0.1, 0.2),
+            qpstack_core::Twist::new(-0.05, 0.1, 0.2, -0.2, 0.4, 0.1),
+        ];
+        let ids: Vec<_> = homes
+            .iter()
+            .enumerate()
+            .map(|(k, p)| w.add_place(&format!("p{k}"), *p).unwrap())
+            .collect();
+        for (id, t) in ids.iter().zip(&twists) {
+            w.set_place(*id, &w.places()[id.0].pose.clone(), t).unwrap();
+        }
+        let places: Vec<_> = ids.iter().copied().map(Some).collect();
+        let task = Collision::new(&tree, robot, with, everywhere())
+            .unwrap()
+            .with_places(&w, &places)
+            .unwrap();
+        let inputs = Inputs::at(0.0);
+        let n = task.dim();
+        let mut dt = DVector::zeros(n);
+        task.time_derivative(
+            &Context {
+                world: &w,
+                inputs: &inputs,
+            },
+            &mut dt,
+        )
+        .unwrap();
+        assert!(dt.amax() > 1e-3, "the places move the rows");
+        let value_at = |h: f64| {
+            let mut moved = w.clone();
+            for (id, t) in ids.iter().zip(&twists) {
+                let p = w.places()[id.0].pose;
+                let v: Vector3<f64> = t.fixed_rows::<3>(0).into_owned();
+                let om: Vector3<f64> = t.fixed_rows::<3>(3).into_owned();
+                let at = Pose::new(
+                    Rotation3::from_scaled_axis(om * h) * p.rotation,
+                    p.translation + v * h,
+                );
+                moved.set_place(*id, &at, t).unwrap();
+            }
+            let mut out = DVector::zeros(n);
+            task.value(
+                &Context {
+                    world: &moved,
+                    inputs: &inputs,
+                },
+                &mut out,
+            )
+            .unwrap();
+            out
+        };
+        let h = 1e-6;
+        let numeric = (value_at(h) - value_at(-h)) / (2.0 * h);
+        let analytic = DMatrix::from_column_slice(n, 1, dt.as_slice());
+        let numeric = DMatrix::from_column_slice(n, 1, numeric.as_slice());
+        worst = nan_max(
+            worst,
+            compare(&analytic, &numeric, settings().tolerance)
+                .unwrap_or_else(|e| panic!("seed {seed}: {e}")),
+        );
+    }
+    println!("a moving place's ∂γ/∂t: worst scaled FD error {worst:.2e}");
+}

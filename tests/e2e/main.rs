@@ -10,6 +10,7 @@ mod fuzz;
 mod generic_specs;
 mod kinematics_cmd;
 mod motion_measures;
+mod moving_bodies;
 mod paper_claims;
 mod programs;
 mod properties;

@@ -23,6 +23,7 @@ mod plan;
 
 pub(crate) use plan::plan;
 
+use crate::resolve::Anchor;
 use nalgebra::{Rotation3, Vector3};
 use qpstack_core::spatial::{Pose, Twist, Wrench};
 use qpstack_core::stage::{StackResult, StageError};
@@ -112,14 +113,14 @@ struct PhaseTarget {
     reference: LinkId,
     position: Option<Vector3<f64>>,
     rotation: Option<Rotation3<f64>>,
-    relative_to: Option<Frame>,
+    relative_to: Option<Anchor>,
     duration: f64,
 }
 
 /// A quantity a condition watches.
 #[derive(Debug, Clone)]
 enum Quantity {
-    Distance(Box<[Frame; 2]>, String),
+    Distance(Box<[Anchor; 2]>, String),
     Residual(At, String),
     Force,
     Torque,
@@ -398,9 +399,8 @@ impl Program {
                         Quantity::Distance(frames, name) => {
                             let [a, b] = &**frames;
                             let root = world.state.tree().root();
-                            let pose = |f: &Frame| {
-                                world
-                                    .pose(f, root)
+                            let pose = |f: &Anchor| {
+                                f.pose(world, root)
                                     .map_err(|e| self.evaluation(e.to_string()))
                             };
                             let d = (pose(a)?.translation - pose(b)?.translation).norm();
@@ -477,7 +477,9 @@ impl Program {
             };
             let start = pose(&target.frame)?;
             let frame = match &target.relative_to {
-                Some(f) => pose(f)?,
+                Some(a) => a
+                    .pose(world, target.reference)
+                    .map_err(|e| self.evaluation(e.to_string()))?,
                 None => Pose::identity(),
             };
             let end = Pose::new(

@@ -202,7 +202,7 @@ fn phase(
             relative_to: target
                 .relative_to
                 .as_ref()
-                .map(|f| res.place(f))
+                .map(|f| res.anchor(f))
                 .transpose()?,
             duration,
         };
@@ -278,7 +278,7 @@ fn phase(
 fn quantity(res: &Resolver, tasks: &Tasks, q: &QuantitySpec) -> Result<Quantity, SpecError> {
     Ok(match q {
         QuantitySpec::Distance(a, b) => Quantity::Distance(
-            Box::new([res.place(a)?, res.place(b)?]),
+            Box::new([res.anchor(a)?, res.anchor(b)?]),
             format!("distance({a}, {b})"),
         ),
         QuantitySpec::Residual(name) => Quantity::Residual(tasks.find(name)?, name.clone()),

@@ -132,6 +132,11 @@ pub struct BodySpec {
     /// A box centred on the shape's frame.
     #[serde(default, rename = "box")]
     pub cuboid: Option<BoxSpec>,
+    /// How a named world body moves: a target's forms (a constant
+    /// `velocity`, `waypoints`, a `circle`, a `csv`), from its
+    /// `position`/`rpy` (default: fixed, unless moved through the controller).
+    #[serde(default)]
+    pub motion: Option<Box<TargetSpec>>,
 }
 
 /// A sphere.
