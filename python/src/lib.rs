@@ -186,7 +186,7 @@ fn array(
             && found
                 .iter()
                 .zip(shape)
-                .all(|(f, s)| s.map_or(true, |s| s == *f));
+                .all(|(f, s)| s.is_none_or(|s| s == *f));
         if !fits {
             return Err(PyValueError::new_err(format!(
                 "{what} must have shape {}, got {found:?}",

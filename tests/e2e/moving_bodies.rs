@@ -85,7 +85,10 @@ fn a_body_moved_through_the_controller_moves_as_one_given_a_motion() {
         let t = k as f64 * 0.002;
         // Every 100th tick a fresh pose, moving on with the twist between.
         if k % 100 == 0 {
-            let pose = Pose::new(Rotation3::identity(), start + Vector3::new(0.0, 0.1 * t, 0.0));
+            let pose = Pose::new(
+                Rotation3::identity(),
+                start + Vector3::new(0.0, 0.1 * t, 0.0),
+            );
             by_api.set_body_pose("ball", &pose, &v).unwrap();
         }
         let (a, b) = (
@@ -113,7 +116,9 @@ fn a_bad_body_pose_or_name_is_refused_and_changes_nothing() {
     let far = Pose::new(Rotation3::identity(), Vector3::new(1e7, 0.0, 0.0));
     assert!(c.set_body_pose("ball", &far, &Twist::zeros()).is_err());
     let bad_twist = Twist::new(f64::INFINITY, 0.0, 0.0, 0.0, 0.0, 0.0);
-    assert!(c.set_body_pose("ball", &Pose::identity(), &bad_twist).is_err());
+    assert!(c
+        .set_body_pose("ball", &Pose::identity(), &bad_twist)
+        .is_err());
     match c.set_body_pose("bal", &Pose::identity(), &Twist::zeros()) {
         Err(ControllerError::UnknownBody(m)) => assert!(m.contains("did you mean `ball`"), "{m}"),
         other => panic!("{other:?}"),
@@ -122,8 +127,13 @@ fn a_bad_body_pose_or_name_is_refused_and_changes_nothing() {
     let mut fresh = Controller::from_spec(&loaded, &Registry::new()).unwrap();
     fresh.step(q.as_slice(), 0.0, None).unwrap();
     let (a, b) = (
-        c.step(q.as_slice(), 0.002, None).unwrap().joint_velocities(),
-        fresh.step(q.as_slice(), 0.002, None).unwrap().joint_velocities(),
+        c.step(q.as_slice(), 0.002, None)
+            .unwrap()
+            .joint_velocities(),
+        fresh
+            .step(q.as_slice(), 0.002, None)
+            .unwrap()
+            .joint_velocities(),
     );
     assert_eq!(a, b);
     assert_eq!(before.len(), a.len());
@@ -145,5 +155,8 @@ fn a_motion_needs_a_named_world_body() {
     .unwrap();
     let out = qpstack(&["check", path.to_str().unwrap()]);
     let err = String::from_utf8(out.stderr).unwrap();
-    assert!(!out.success && err.contains("a moving world body needs a `name`"), "{err}");
+    assert!(
+        !out.success && err.contains("a moving world body needs a `name`"),
+        "{err}"
+    );
 }

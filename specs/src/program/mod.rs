@@ -12,9 +12,9 @@
 //! - a target moves from where the task's frame is at entry to the phase's
 //!   pose along a minimum-jerk path, its velocity fed forward.
 //!
-//! The controller calls [`Program::before`] once the tick's kinematics are
+//! The controller calls `Program::before` once the tick's kinematics are
 //! up to date (a transition fired at the last tick, or requested since,
-//! is entered here) and [`Program::after`] with the tick's reports (the
+//! is entered here) and `Program::after` with the tick's reports (the
 //! transitions are tested here).
 //!
 //! [`Stage::set_activation`]: qpstack_core::Stage::set_activation
