@@ -43,7 +43,7 @@ fn the_kinematics_update_and_a_gripper_jacobian_allocate_nothing() {
 }
 
 /// The shipped specs, by file name.
-const SHIPPED: [&str; 10] = [
+const SHIPPED: [&str; 12] = [
     "pr2_vkc",
     "pr2_master_slave",
     "pr2_master_slave_sequential",
@@ -56,7 +56,26 @@ const SHIPPED: [&str; 10] = [
     // Its 14-variable levels made nalgebra hand `H N` and the collision
     // rows' `G N` to matrixmultiply, which allocates packing buffers.
     "pr2_arms_squeeze",
+    // Programs, within a phase: their targets move every tick (a tick that
+    // enters a phase records the transition, which allocates).
+    "ur5e_pick_place",
+    "pr2_reach_and_carry",
 ];
+
+#[test]
+fn every_shipped_spec_is_measured() {
+    let mut found: Vec<String> = std::fs::read_dir(env!("CARGO_MANIFEST_DIR"))
+        .unwrap()
+        .filter_map(|e| {
+            let p = e.unwrap().path();
+            (p.extension()? == "ron").then(|| p.file_stem()?.to_str().map(String::from))?
+        })
+        .collect();
+    found.sort();
+    let mut listed: Vec<String> = SHIPPED.iter().map(|s| s.to_string()).collect();
+    listed.sort();
+    assert_eq!(found, listed);
+}
 
 /// The allocations of each steady-state tick (ticks 10..60 of the closed
 /// loop) of `spec`, stepping into one kept [`Tick`](qpstack_specs::controller::Tick).
@@ -146,4 +165,37 @@ fn a_run_s_peak_heap_does_not_grow_with_its_length() {
     println!("peak heap: {short:?} and {long:?} (ticks, bytes)");
     assert_eq!((short.0, long.0), (20_000, 200_000));
     assert!(long.1 <= short.1 + 64 * 1024, "{short:?} → {long:?}");
+}
+
+/// A program blending one phase into the next (pr2_reach_and_carry's grasp:
+/// five tasks coming in, three going) allocates nothing per tick either,
+/// once its first tick has sized the levels for the rows coming in.
+#[test]
+fn a_tick_of_a_blended_switch_allocates_nothing() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/pr2_reach_and_carry.ron");
+    let spec = load_spec(path.as_ref(), &[]).unwrap();
+    let wrench = Scenario::new(&spec, "test").unwrap().wrench;
+    let mut c = Controller::from_spec(&spec, &Registry::new()).unwrap();
+    let mut q = c.initial_positions();
+    let mut tick = qpstack_specs::controller::Tick::default();
+    let dt = 0.005;
+    let (mut counts, mut entered) = (Vec::new(), None);
+    for k in 0..2000 {
+        let t = k as f64 * dt;
+        let h = wrench.at(t);
+        let info = allocation_counter::measure(|| {
+            c.step_into(q.as_slice(), t, Some(&h), &mut tick).unwrap();
+        });
+        for (qi, vi) in q.iter_mut().zip(tick.joint_command()) {
+            *qi += vi * dt;
+        }
+        match entered {
+            None if c.phase() == Some("carry") => entered = Some(k),
+            Some(e) if k > e + 1 && k <= e + 81 => counts.push(info.count_total),
+            Some(e) if k > e + 81 => break,
+            _ => {}
+        }
+    }
+    assert_eq!(counts.len(), 80, "the grasp closed");
+    assert_eq!(counts.iter().max(), Some(&0), "{counts:?}");
 }

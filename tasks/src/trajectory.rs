@@ -379,6 +379,11 @@ fn check_rotation(rotation: &Rotation3<f64>, what: &str) -> Result<(), Trajector
 
 /// A finite translation and a proper rotation, errors naming `what`.
 fn check_pose(pose: &Pose, what: &str) -> Result<(), TrajectoryError> {
-    check_finite(pose.translation.as_slice(), &format!("{what} translation"))?;
-    check_rotation(&pose.rotation, &format!("{what} rotation"))
+    // The names are formatted only for an error: a program checks a pose every tick.
+    let t = pose.translation.as_slice();
+    if !t.iter().all(|x| x.is_finite()) {
+        return check_finite(t, &format!("{what} translation"));
+    }
+    check_rotation(&pose.rotation, "")
+        .or_else(|_| check_rotation(&pose.rotation, &format!("{what} rotation")))
 }

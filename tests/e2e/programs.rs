@@ -318,3 +318,41 @@ fn a_transition_fires_on_a_distance_or_the_time_in_its_phase() {
     assert!((first.time - 0.304).abs() < 1e-9, "{first:?}");
     assert_eq!(first.why, "elapsed time 0.3020 > 0.3");
 }
+
+#[test]
+fn a_phase_s_weights_and_gains_blend_in_and_go_back_after_it() {
+    // `hold` doubles the tool's gain and weighs it 10x, blended over 0.2 s.
+    let text = std::fs::read_to_string(spec_path("ur5e_pick_place")).unwrap();
+    let from = "(name: \"hold\", blend: 0,";
+    assert!(text.contains(from));
+    let to = "(name: \"hold\", blend: 0.2, gains: { \"tool\": 10 }, weights: { \"tool\": 1e4 },";
+    let path = scratch_dir("weights").join("spec.ron");
+    std::fs::write(&path, text.replacen(from, to, 1)).unwrap();
+    let loaded = qpstack_specs::load::load_spec(&path, &[]).unwrap();
+    let mut c = Controller::from_spec(&loaded, &Registry::new()).unwrap();
+    let rule = |c: &Controller| {
+        let r = &c.stack().stages()[0].constraints()[0].rule;
+        (r.gain(), r.slack_weight().unwrap())
+    };
+    assert_eq!(rule(&c), (5.0, 1e3));
+    let mut q = c.initial_positions();
+    let mut seen = Vec::new();
+    for k in 0..5000 {
+        let t = k as f64 * 0.002;
+        let tick = c.step(q.as_slice(), t, None).unwrap();
+        q += tick.joint_velocities() * 0.002;
+        seen.push((t, c.phase().unwrap().to_string(), rule(&c)));
+    }
+    let entered = seen.iter().find(|s| s.1 == "hold").unwrap().0;
+    let at = |t: f64| seen.iter().find(|s| s.0 >= t - 1e-9).unwrap().2;
+    // Halfway through the smoothstep: the gain halfway, the weight at the geometric mean.
+    let (k, w) = at(entered + 0.1);
+    assert!(
+        (k - 7.5).abs() < 1e-9 && (w - 1e3 * 10f64.sqrt()).abs() < 1e-6,
+        "{k} {w}"
+    );
+    assert_eq!(at(entered + 0.2), (10.0, 1e4));
+    // `lift` has its own blend (0): back to the task's own at once.
+    let lift = seen.iter().find(|s| s.1 == "lift").unwrap().0;
+    assert_eq!(at(lift), (5.0, 1e3));
+}

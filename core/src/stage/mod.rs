@@ -365,64 +365,69 @@ impl Stage {
     /// with the constraint on. A hard constraint is refused (it has no
     /// weight to scale).
     pub fn set_activation(&mut self, index: usize, activation: f64) -> Result<(), StageError> {
-        let stage = self.name.clone();
-        let c = self.constraint_at(index)?;
-        let reason = if c.rule.slack_weight().is_none() {
+        let reason = if self.soft(index)?.is_none() {
             Some("it is hard: only a soft task (with a weight) can be switched".to_string())
-        } else if !(activation.is_finite() && activation >= 0.0) {
+        } else if !(0.0..=1.0).contains(&activation) {
             Some(format!(
-                "the activation must be finite and ≥ 0, got {activation}"
+                "the activation must be in [0, 1], got {activation}"
             ))
         } else {
             None
         };
-        if let Some(reason) = reason {
-            return Err(StageError::Layout {
-                stage,
-                reason: format!("task `{}`: {reason}", c.name),
-            });
+        match reason {
+            Some(reason) => Err(self.refused(index, reason)),
+            None => {
+                self.constraints[index].activation = activation;
+                Ok(())
+            }
         }
-        c.activation = activation;
-        Ok(())
     }
 
     /// Sets soft constraint `index`'s slack weight (finite, > 0) from the next build on.
     pub fn set_weight(&mut self, index: usize, weight: f64) -> Result<(), StageError> {
-        let stage = self.name.clone();
-        let c = self.constraint_at(index)?;
-        let refused = |reason: String| StageError::Layout {
-            stage: stage.clone(),
-            reason: format!("task `{}`: {reason}", c.name),
-        };
-        if c.rule.slack_weight().is_none() {
-            return Err(refused("it is hard: it has no weight".into()));
+        if self.soft(index)?.is_none() {
+            return Err(self.refused(index, "it is hard: it has no weight".into()));
         }
-        c.rule = c
-            .rule
-            .with_slack_weight(weight)
-            .map_err(|e| refused(e.to_string()))?;
-        Ok(())
+        let c = &mut self.constraints[index];
+        match c.rule.with_slack_weight(weight) {
+            Ok(rule) => {
+                c.rule = rule;
+                Ok(())
+            }
+            Err(e) => Err(self.refused(index, e.to_string())),
+        }
     }
 
     /// Sets constraint `index`'s gain `k` (finite, ≥ 0) from the next build on.
     pub fn set_gain(&mut self, index: usize, gain: f64) -> Result<(), StageError> {
-        let stage = self.name.clone();
-        let c = self.constraint_at(index)?;
-        c.rule = c.rule.with_gain(gain).map_err(|e| StageError::Layout {
-            stage,
-            reason: format!("task `{}`: {e}", c.name),
-        })?;
-        Ok(())
+        self.soft(index)?;
+        let c = &mut self.constraints[index];
+        match c.rule.with_gain(gain) {
+            Ok(rule) => {
+                c.rule = rule;
+                Ok(())
+            }
+            Err(e) => Err(self.refused(index, e.to_string())),
+        }
     }
 
-    fn constraint_at(&mut self, index: usize) -> Result<&mut Constraint, StageError> {
-        let stage = self.name.clone();
-        self.constraints
-            .get_mut(index)
-            .ok_or_else(|| StageError::NoTask {
-                stage,
+    /// Constraint `index`'s slack weight (`None`: hard), or `NoTask`.
+    /// Errors are made only when returned: a program tunes every tick.
+    fn soft(&self, index: usize) -> Result<Option<f64>, StageError> {
+        match self.constraints.get(index) {
+            Some(c) => Ok(c.rule.slack_weight()),
+            None => Err(StageError::NoTask {
+                stage: self.name.clone(),
                 task: format!("#{index}"),
-            })
+            }),
+        }
+    }
+
+    fn refused(&self, index: usize, reason: String) -> StageError {
+        StageError::Layout {
+            stage: self.name.clone(),
+            reason: format!("task `{}`: {reason}", self.constraints[index].name),
+        }
     }
 
     /// Adds a constraint; a second one of the same name is refused, and so

@@ -577,9 +577,23 @@ mod tests {
             let h = 1e-6;
             let ((a, _), (b, _), (_, v)) = (m.at(t - h), m.at(t + h), m.at(t));
             let dp = (b.translation - a.translation) / (2.0 * h);
-            let w = (b.rotation * a.rotation.inverse()).scaled_axis() / (2.0 * h);
-            assert!((dp - v.fixed_rows::<3>(0)).norm() < 1e-7, "{t}");
-            assert!((w - v.fixed_rows::<3>(3)).norm() < 1e-7, "{t}");
+            // The skew part of B Aᵀ ≈ I + S(2hω) (an angle from its trace loses digits).
+            let d = (b.rotation * a.rotation.inverse()).into_inner();
+            let w = nalgebra::Vector3::new(
+                d[(2, 1)] - d[(1, 2)],
+                d[(0, 2)] - d[(2, 0)],
+                d[(1, 0)] - d[(0, 1)],
+            ) / (4.0 * h);
+            assert!(
+                (dp - v.fixed_rows::<3>(0)).norm() < 1e-7,
+                "{t}: {dp} {}",
+                v.fixed_rows::<3>(0)
+            );
+            assert!(
+                (w - v.fixed_rows::<3>(3)).norm() < 1e-7,
+                "{t}: {w} {}",
+                v.fixed_rows::<3>(3)
+            );
         }
     }
 }
