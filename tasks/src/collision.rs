@@ -214,24 +214,28 @@ impl Pairs {
     /// zero for a far pair.
     fn time_derivative(&self, world: &World, out: &mut DVector<f64>) {
         for k in 0..self.pairs.len() {
-            out[k] = 0.0;
             let (i, j) = self.pairs[k];
-            let moving = |b: usize| self.places[b].and_then(|id| world.places().get(id.0));
-            if moving(i).is_none() && moving(j).is_none() {
-                continue;
-            }
-            let Some((_, _, p)) = self.near(world, k) else {
-                continue;
+            let moving = self.places[i].is_some() || self.places[j].is_some();
+            out[k] = match self.near(world, k) {
+                Some((_, _, p)) if moving => self.moved(world, k, &p),
+                _ => 0.0,
             };
-            for (body, point, sign) in [(i, p.point_a, 1.0), (j, p.point_b, -1.0)] {
-                if let Some(place) = moving(body) {
-                    let v = place.twist.fixed_rows::<3>(0);
-                    let w = place.twist.fixed_rows::<3>(3);
-                    let at = v + w.cross(&(point - place.pose.translation));
-                    out[k] += sign * p.normal.dot(&at);
-                }
+        }
+    }
+
+    /// Pair `k`'s `∂d/∂t` at proximity `p`: `nᵀ(v_a(p_a) − v_b(p_b))`.
+    fn moved(&self, world: &World, k: usize, p: &Proximity) -> f64 {
+        let (i, j) = self.pairs[k];
+        let mut rate = 0.0;
+        for (body, point, sign) in [(i, p.point_a, 1.0), (j, p.point_b, -1.0)] {
+            if let Some(place) = self.places[body].and_then(|id| world.places().get(id.0)) {
+                let v = place.twist.fixed_rows::<3>(0);
+                let w = place.twist.fixed_rows::<3>(3);
+                let at = v + w.cross(&(point - place.pose.translation));
+                rate += sign * p.normal.dot(&at);
             }
         }
+        rate
     }
 
     fn value(&self, ctx: &Context, out: &mut DVector<f64>) {
@@ -251,6 +255,7 @@ impl Pairs {
         &self,
         ctx: &Context,
         mut value: Option<&mut DVector<f64>>,
+        mut time_derivative: Option<&mut DVector<f64>>,
         out: &mut DMatrix<f64>,
     ) -> Result<(), TaskError> {
         let world = ctx.world;
@@ -272,6 +277,11 @@ impl Pairs {
                 value[k] = near
                     .as_ref()
                     .map_or(self.damper.influence_distance, |(_, _, p)| p.distance);
+            }
+            if let Some(dt) = time_derivative.as_deref_mut() {
+                dt[k] = near
+                    .as_ref()
+                    .map_or(0.0, |(_, _, p)| self.moved(world, k, p));
             }
             let Some((a, b, p)) = near else {
                 continue;
@@ -422,7 +432,7 @@ macro_rules! damper_task {
             }
 
             fn gradient(&self, ctx: &Context, out: &mut DMatrix<f64>) -> Result<(), TaskError> {
-                self.pairs.gradient(ctx, None, out)
+                self.pairs.gradient(ctx, None, None, out)
             }
 
             fn time_derivative(
@@ -443,9 +453,8 @@ macro_rules! damper_task {
                 gradient: &mut DMatrix<f64>,
                 time_derivative: &mut DVector<f64>,
             ) -> Result<(), TaskError> {
-                self.pairs.gradient(ctx, Some(value), gradient)?;
-                self.pairs.time_derivative(ctx.world, time_derivative);
-                Ok(())
+                self.pairs
+                    .gradient(ctx, Some(value), Some(time_derivative), gradient)
             }
         }
     };

@@ -534,6 +534,23 @@ fn a_moving_place_feeds_its_twist_forward_as_the_distance_s_time_derivative() {
         )
         .unwrap();
         assert!(dt.amax() > 1e-3, "the places move the rows");
+        // `evaluate` writes the same, from its one pass over the pairs.
+        let (mut value, mut gradient, mut at_once) = (
+            DVector::zeros(n),
+            DMatrix::zeros(n, w.width()),
+            DVector::zeros(n),
+        );
+        task.evaluate(
+            &Context {
+                world: &w,
+                inputs: &inputs,
+            },
+            &mut value,
+            &mut gradient,
+            &mut at_once,
+        )
+        .unwrap();
+        assert_eq!(at_once, dt);
         let value_at = |h: f64| {
             let mut moved = w.clone();
             for (id, t) in ids.iter().zip(&twists) {
