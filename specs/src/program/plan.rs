@@ -8,6 +8,7 @@ use crate::resolve::Resolver;
 use crate::spec::{ConditionSpec, PhaseSpec, QuantitySpec, TaskKind};
 use nalgebra::Vector3;
 use qpstack_core::{Pose, Stage};
+use std::collections::BTreeMap;
 
 /// The program of the spec `res` resolves, its stages built (`None`
 /// without `phases`).
@@ -138,18 +139,18 @@ fn phase(
         .map(|n| tasks.find(n))
         .collect::<Result<_, _>>()?;
     let mut settings = Vec::new();
+    // The value a phase's map gives the task at `at` (under either of its names).
+    let given = |map: &BTreeMap<String, f64>, at: At| {
+        map.iter()
+            .find(|(n, _)| tasks.find(n).ok() == Some(at))
+            .map(|(_, v)| *v)
+    };
     for t in tuned {
-        let weight = p
-            .weights
-            .iter()
-            .find(|(n, _)| tasks.find(n).ok() == Some(t.at))
-            .map(|(_, w)| number("a weight", *w, 0.0, true))
+        let weight = given(&p.weights, t.at)
+            .map(|w| number("a weight", w, 0.0, true))
             .transpose()?;
-        let gain = p
-            .gains
-            .iter()
-            .find(|(n, _)| tasks.find(n).ok() == Some(t.at))
-            .map(|(_, k)| number("a gain", *k, 0.0, false))
+        let gain = given(&p.gains, t.at)
+            .map(|k| number("a gain", k, 0.0, false))
             .transpose()?;
         let is_on = !switched.contains(&t.at) || on.contains(&t.at);
         settings.push(Setting {
