@@ -43,7 +43,7 @@ fn the_kinematics_update_and_a_gripper_jacobian_allocate_nothing() {
 }
 
 /// The shipped specs, by file name.
-const SHIPPED: [&str; 12] = [
+const SHIPPED: [&str; 13] = [
     "pr2_vkc",
     "pr2_master_slave",
     "pr2_master_slave_sequential",
@@ -56,6 +56,7 @@ const SHIPPED: [&str; 12] = [
     // Its 14-variable levels made nalgebra hand `H N` and the collision
     // rows' `G N` to matrixmultiply, which allocates packing buffers.
     "pr2_arms_squeeze",
+    "pr2_two_grippers",
     // Programs, within a phase: their targets move every tick (a tick that
     // enters a phase records the transition, which allocates).
     "ur5e_pick_place",

@@ -838,3 +838,47 @@ fn region_constraints_cut_the_circle_where_it_leaves_them() {
     let widest = worst_from(&t, 2.0, |i| angle[i]);
     assert!((0.17 - 1e-3..=0.17 + 1e-4).contains(&widest), "{widest}");
 }
+
+#[test]
+fn placo_s_two_gripper_problem_tracks_both_circles_in_one_qp() {
+    // `pr2_two_grippers`, the speed reference: the recorded targets are the
+    // circles (5 cm about their centres, in the y-z plane), and each gripper
+    // stays within 0.5 mm and 1 mrad of its target throughout.
+    let out = run_spec("pr2_two_grippers", &[]);
+    assert_eq!(out.summary.failed_ticks, 0);
+    assert_eq!(out.summary.motion.as_ref().unwrap().reversals, 0);
+    for (side, centre) in [
+        ("left", [0.7239, 0.2157, 0.5002]),
+        ("right", [0.7239, -0.2157, 0.5002]),
+    ] {
+        let c = |axis: &str| {
+            out.series
+                .column(&format!("body/{side}_position/target_{axis}"))
+                .unwrap()
+        };
+        let (x, y, z) = (c("x"), c("y"), c("z"));
+        for k in 0..x.len() {
+            let r = ((y[k] - centre[1]).powi(2) + (z[k] - centre[2]).powi(2)).sqrt();
+            assert!(
+                (x[k] - centre[0]).abs() < 1e-12 && (r - 0.05).abs() < 1e-12,
+                "{side} {k}"
+            );
+        }
+        // A full turn in 5 s: the target is back at the start at t = 5.
+        let t = out.series.column("t").unwrap();
+        let k5 = t.iter().position(|&t| t >= 5.0 - 1e-9).unwrap();
+        assert!((y[k5] - y[0]).abs() < 1e-9 && (z[k5] - z[0]).abs() < 1e-9);
+        let position = &out.summary.constraints[&format!("{side}_position")];
+        let orientation = &out.summary.constraints[&format!("{side}_orientation")];
+        assert!(
+            position.max_residual < 5e-4,
+            "{side}: {}",
+            position.max_residual
+        );
+        assert!(
+            orientation.max_residual < 1e-3,
+            "{side}: {}",
+            orientation.max_residual
+        );
+    }
+}
