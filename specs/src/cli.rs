@@ -112,6 +112,11 @@ enum Command {
         /// Do not write replay.html.
         #[arg(long)]
         no_replay: bool,
+        /// Replay the measured states (`t`, `q/<joint>`) of another run's
+        /// timeseries.csv instead of integrating the command: the same states
+        /// into two builds (scripts/same-answers).
+        #[arg(long, value_name = "TIMESERIES_CSV")]
+        states: Option<PathBuf>,
     },
     /// Run several specs on the first one's scenario and compare them.
     Compare {
@@ -247,10 +252,22 @@ fn dispatch(command: Command, out: &mut dyn Write, registry: &Registry) -> Resul
             solver,
             set,
             no_replay,
+            states,
         } => {
             let loaded = load_spec(&spec, &set).map_err(|e| e.to_string())?;
+            let replayed = states.as_ref().map(|p| format!("--states {}", p.display()));
+            let states = match states {
+                Some(path) => {
+                    let c = Controller::from_spec(&loaded, registry).map_err(|e| e.to_string())?;
+                    let w = c.world();
+                    let joints: Vec<String> = w.robot_columns().map(|i| w.column_name(i)).collect();
+                    Some(runner::States::read(&path, &joints).map_err(|e| e.to_string())?)
+                }
+                None => None,
+            };
             let mut overrides = set.clone();
             overrides.extend(solver.map(|b| format!("--solver {b}")));
+            overrides.extend(replayed);
             let dir = dir.unwrap_or_else(|| default_folder(&loaded.spec.name, &overrides));
             stop_on_ctrl_c();
             let options = RunOptions {
@@ -260,6 +277,7 @@ fn dispatch(command: Command, out: &mut dyn Write, registry: &Registry) -> Resul
                 stop: Some(&STOP),
                 overrides,
                 no_replay,
+                states: states.as_ref(),
             };
             let output = runner::run(&loaded, registry, &options).map_err(|e| e.to_string())?;
             print_summary(out, &output, &dir).map_err(io)?;

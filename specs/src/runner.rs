@@ -40,6 +40,9 @@ pub enum RunError {
     /// The motion measures could not take the command in.
     #[error("{0}")]
     Motion(#[from] MotionError),
+    /// The measured states to replay could not be read.
+    #[error("{0}")]
+    States(String),
     /// An output could not be written.
     #[error("cannot write {what}: {reason}")]
     Output {
@@ -65,6 +68,69 @@ pub struct RunOptions<'a> {
     pub overrides: Vec<String>,
     /// Leave out `replay.html` (`run --no-replay`).
     pub no_replay: bool,
+    /// Feed the controller these measured states instead of integrating
+    /// its command (`run --states`): each tick's time and joint positions.
+    pub states: Option<&'a States>,
+}
+
+/// Measured states to replay: per tick, the time and the robot's joint
+/// positions, read from the `t` and `q/<joint>` columns of a run's
+/// `timeseries.csv` ([`States::read`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct States {
+    /// Each tick's time (s).
+    pub t: Vec<f64>,
+    /// Each tick's joint positions, in the controller's `q` order.
+    pub q: Vec<Vec<f64>>,
+}
+
+impl States {
+    /// The states in `path` for the joints `joints` (in `q` order).
+    pub fn read(path: &Path, joints: &[String]) -> Result<Self, RunError> {
+        let bad = |e: String| RunError::States(format!("{}: {e}", path.display()));
+        let mut reader = csv::Reader::from_path(path).map_err(|e| bad(e.to_string()))?;
+        let head = reader.headers().map_err(|e| bad(e.to_string()))?.clone();
+        let column = |name: &str| {
+            head.iter().position(|h| h == name).ok_or_else(|| {
+                bad(format!(
+                    "no column `{name}` (a run's timeseries.csv has one)"
+                ))
+            })
+        };
+        let t_at = column("t")?;
+        let q_at: Vec<usize> = joints
+            .iter()
+            .map(|j| column(&format!("q/{j}")))
+            .collect::<Result<_, _>>()?;
+        let mut states = Self {
+            t: Vec::new(),
+            q: Vec::new(),
+        };
+        for (row, record) in reader.records().enumerate() {
+            let record = record.map_err(|e| bad(e.to_string()))?;
+            let number = |i: usize| {
+                record
+                    .get(i)
+                    .and_then(|v| v.parse::<f64>().ok())
+                    .filter(|v| v.is_finite())
+                    .ok_or_else(|| {
+                        bad(format!(
+                            "line {}: `{}` is not a finite number",
+                            row + 2,
+                            &head[i]
+                        ))
+                    })
+            };
+            states.t.push(number(t_at)?);
+            states
+                .q
+                .push(q_at.iter().map(|&i| number(i)).collect::<Result<_, _>>()?);
+        }
+        if states.t.is_empty() {
+            return Err(bad("no ticks".into()));
+        }
+        Ok(states)
+    }
 }
 
 /// What a run produced.
@@ -135,6 +201,17 @@ pub fn run(
         controller.set_backend(b)?;
     }
     let (dt, ticks) = (scenario.dt, scenario.ticks);
+    let ticks = options.states.map_or(ticks, |s| ticks.min(s.t.len()));
+    let n = controller.initial_positions().len();
+    if let Some(bad) = options
+        .states
+        .and_then(|s| s.q.iter().position(|q| q.len() != n))
+    {
+        return Err(RunError::States(format!(
+            "state {bad} has {} joint positions, the robot {n}",
+            options.states.map_or(0, |s| s.q[bad].len())
+        )));
+    }
     let tree = controller.world().state.tree().clone();
     let grasp = match spec.grasp {
         Some(_) => Some(grasp_in(loaded, &tree, "grasp")?),
@@ -177,7 +254,14 @@ pub fn run(
         if options.stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
             break;
         }
-        let t = k as f64 * dt;
+        let t = match options.states {
+            Some(s) => {
+                // The measured state, not the integrated one.
+                q.as_mut_slice().copy_from_slice(&s.q[k]);
+                s.t[k]
+            }
+            None => k as f64 * dt,
+        };
         let h = scenario.wrench.at(t);
         let result = controller.step(q.as_slice(), t, Some(&h));
         let world = controller.world();

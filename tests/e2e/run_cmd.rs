@@ -320,3 +320,98 @@ fn wrench_inputs_add_up_and_a_measured_csv_is_interpolated() {
         "{err}"
     );
 }
+
+/// The `qd/` columns and the rows of a run's timeseries.csv.
+fn commands(dir: &std::path::Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let text = std::fs::read_to_string(dir.join("timeseries.csv")).unwrap();
+    let mut lines = text
+        .lines()
+        .map(|l| l.split(',').map(String::from).collect::<Vec<_>>());
+    let head = lines.next().unwrap();
+    (head, lines.collect())
+}
+
+#[test]
+fn run_states_feeds_another_run_s_measured_states_and_gives_its_commands() {
+    let dir = scratch_dir("states");
+    let spec = spec_path("pr2_vkc");
+    let spec = spec.to_str().unwrap();
+    let (closed, replayed) = (dir.join("closed"), dir.join("replayed"));
+    let short = "scenario.duration=0.5";
+    let out = qpstack(&[
+        "run",
+        spec,
+        "--set",
+        short,
+        "--out",
+        closed.to_str().unwrap(),
+        "--no-replay",
+    ]);
+    assert!(out.success);
+    // The same spec, fed the closed loop's states.
+    let states = closed.join("timeseries.csv");
+    let args = [
+        "run",
+        spec,
+        "--set",
+        short,
+        "--states",
+        states.to_str().unwrap(),
+        "--out",
+        replayed.to_str().unwrap(),
+        "--no-replay",
+    ];
+    assert!(qpstack(&args).success);
+    let ((head, a), (head_b, b)) = (commands(&closed), commands(&replayed));
+    assert_eq!((head.clone(), a.len()), (head_b, b.len()));
+    // The same build at the same states: every `q/` and `qd/` cell to the bit.
+    for (i, h) in head.iter().enumerate() {
+        if h.starts_with("q/") || h.starts_with("qd/") {
+            assert!(a.iter().zip(&b).all(|(x, y)| x[i] == y[i]), "{h}");
+        }
+    }
+    let summary = std::fs::read_to_string(replayed.join("summary.json")).unwrap();
+    assert!(
+        summary.contains("--states "),
+        "the summary says what was replayed"
+    );
+    // A states file of another robot lacks its joints: a clear error, nothing written.
+    let other = dir.join("other");
+    let circle = spec_path("ur5e_circle");
+    let out = qpstack(&[
+        "run",
+        circle.to_str().unwrap(),
+        "--states",
+        states.to_str().unwrap(),
+        "--out",
+        other.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(
+        !out.success && err.contains("no column `q/shoulder_pan_joint`"),
+        "{err}"
+    );
+    assert!(!other.exists());
+    // A cell that is no number names its line.
+    let text = std::fs::read_to_string(&states).unwrap();
+    let broken = dir.join("broken.csv");
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    let q = lines[0].split(',').position(|h| h == "q/base_x").unwrap();
+    let mut cells: Vec<String> = lines[3].split(',').map(String::from).collect();
+    cells[q] = "NaN".into();
+    lines[3] = cells.join(",");
+    std::fs::write(&broken, lines.join("\n")).unwrap();
+    let out = qpstack(&[
+        "run",
+        spec,
+        "--states",
+        broken.to_str().unwrap(),
+        "--out",
+        other.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(
+        err.contains("line 4: `q/base_x` is not a finite number"),
+        "{err}"
+    );
+}
