@@ -584,6 +584,8 @@ impl Controller {
                 .map_err(ControllerError::Positions)?;
         }
         let kinematics_time = start.elapsed();
+        // From here the tick counts, whether its program or its solve fails.
+        self.last_time = Some(time);
         if let Some(program) = &mut self.program {
             program.before(time, &self.world, &mut self.stack)?;
             tick.phase = Some(program.phase());
@@ -593,7 +595,6 @@ impl Controller {
             world: &self.world,
             inputs: &self.inputs,
         };
-        self.last_time = Some(time);
         self.stack
             .set_previous_command(commanded.then_some(&self.last_velocities));
         self.stack.solve_into(&ctx, &mut tick.stack)?;

@@ -254,6 +254,12 @@ fn a_timeout_with_nowhere_to_go_fails_the_program_and_stops_the_robot() {
     }
     let t = failed_at.unwrap();
     assert!((0.5..0.51).contains(&t), "failed at {t}");
+    // A refused tick still counts: time goes forward (0.6 s is after the
+    // last tick that solved, 0.5 s, and before the last refused, 0.798 s).
+    assert!(matches!(
+        c.step(q.as_slice(), 0.6, None),
+        Err(ControllerError::Time { .. })
+    ));
     // `run` says so in its files and its exit code.
     let dir = scratch_dir("timeout").join("out");
     let out = qpstack(&[
