@@ -20,7 +20,7 @@ use qpstack_specs::controller::TaskHandle;
 use qpstack_specs::controller::{Controller as RustController, ControllerError as RustError};
 use qpstack_specs::load::{load_spec, LoadedSpec, SpecError as RustSpecError};
 use qpstack_specs::registry::Registry;
-use qpstack_specs::runner::{run as run_spec, RunError, RunOptions};
+use qpstack_specs::runner::{run as run_spec, RunError, RunOptions, States};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -28,6 +28,7 @@ use std::sync::{mpsc, Arc, Mutex, PoisonError};
 use std::time::Duration;
 use task::{Failure, Shared};
 
+mod description;
 mod spec;
 mod task;
 
@@ -683,6 +684,7 @@ fn run_loop(
     registry: &Registry,
     backend: Option<Backend>,
     out: Option<&Path>,
+    states_from: Option<&Path>,
     stop: &AtomicBool,
 ) -> Result<String, RunFailure> {
     let from_file;
@@ -693,11 +695,25 @@ fn run_loop(
         }
         SpecSource::Dict(loaded) => loaded,
     };
+    let other = |e: &dyn std::fmt::Display| RunFailure::Other(e.to_string());
+    let states = match states_from {
+        Some(path) => {
+            let c = RustController::from_spec(loaded, registry).map_err(|e| other(&e))?;
+            let w = c.world();
+            let joints: Vec<String> = w.robot_columns().map(|i| w.column_name(i)).collect();
+            Some(States::read(path, &joints).map_err(|e| other(&e))?)
+        }
+        None => None,
+    };
+    let mut recorded = overrides.to_vec();
+    // As `qpstack run --states` records it.
+    recorded.extend(states_from.map(|p| format!("--states {}", p.display())));
     let options = RunOptions {
         backend,
         out,
-        overrides: overrides.to_vec(),
+        overrides: recorded,
         stop: Some(stop),
+        states: states.as_ref(),
         ..RunOptions::default()
     };
     let output = run_spec(loaded, registry, &options).map_err(|e| match e {
@@ -712,7 +728,10 @@ fn run_loop(
 /// file or a dict (as `Controller.from_dict`; no `overrides` then). `out`:
 /// write the outputs (summary.json, timeseries.csv, figures, replay.html)
 /// into this folder. `solver`: a backend instead of the spec's. `tasks`:
-/// Python tasks, as `Controller.from_spec`.
+/// Python tasks, as `Controller.from_spec`. `states`: a CSV of measured
+/// states (`t` and `q/<joint>` columns, as a run's `timeseries.csv`) that
+/// the controller is fed instead of its integrated command, as
+/// `qpstack run --states` (how `qpstack.mujoco` records a physics run).
 ///
 /// The loop runs on its own thread without the GIL (Python tasks take it
 /// per call) while this thread checks for signals every 5 ms. Ctrl-C
@@ -723,7 +742,7 @@ fn run_loop(
 /// (ControllerError or ValueError, `__cause__` the task's exception,
 /// `summary` the partial summary). Raises SpecError, ControllerError.
 #[pyfunction]
-#[pyo3(signature = (spec, out = None, overrides = None, solver = None, tasks = None))]
+#[pyo3(signature = (spec, out = None, overrides = None, solver = None, tasks = None, states = None))]
 fn run(
     py: Python<'_>,
     spec: &Bound<'_, PyAny>,
@@ -731,17 +750,19 @@ fn run(
     overrides: Option<&Bound<'_, PyAny>>,
     solver: Option<&str>,
     tasks: Option<&Bound<'_, PyAny>>,
+    states: Option<PathBuf>,
 ) -> PyResult<PyObject> {
     let overrides = override_strings(overrides)?;
     let backend = solver.map(backend).transpose()?;
     let shared = Arc::new(Shared::default());
     let registry = task::registry(tasks_dict(tasks)?, &shared)?;
     let source = SpecSource::new(py, spec, &overrides)?;
-    let (source, overrides, registry, out, stop) = (
+    let (source, overrides, registry, out, states, stop) = (
         &source,
         &overrides[..],
         &registry,
         out.as_deref(),
+        states.as_deref(),
         &shared.stop,
     );
     let (done, finished) = mpsc::channel::<()>();
@@ -750,7 +771,7 @@ fn run(
             let worker = s.spawn(move || {
                 // Dropped when the loop ends, however it ends: wakes the poll.
                 let _done = done;
-                run_loop(source, overrides, registry, backend, out, stop)
+                run_loop(source, overrides, registry, backend, out, states, stop)
             });
             let mut interrupt = None;
             while let Err(mpsc::RecvTimeoutError::Timeout) = finished.recv_timeout(SIGNAL_POLL) {
@@ -934,6 +955,7 @@ fn _qpstack(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(backends, m)?)?;
     m.add_function(wrap_pyfunction!(to_ron, m)?)?;
     m.add_function(wrap_pyfunction!(spec_dict, m)?)?;
+    m.add_function(wrap_pyfunction!(description::robot_description, m)?)?;
     m.add_class::<task::TaskContext>()?;
     m.add("QpstackError", py.get_type::<QpstackError>())?;
     m.add("SpecError", py.get_type::<SpecError>())?;

@@ -243,3 +243,79 @@ fn ur5e_jacobians_and_derivatives_match_finite_differences() {
         }
     }
 }
+
+/// The URDF without its `<inertial>` elements: the kinematic description alone.
+fn without_inertials(urdf: &str) -> String {
+    let mut out = String::new();
+    let mut rest = urdf;
+    while let Some(start) = rest.find("<inertial>") {
+        out.push_str(&rest[..start]);
+        let end = rest[start..]
+            .find("</inertial>")
+            .expect("every <inertial> closes")
+            + start;
+        rest = &rest[end + "</inertial>".len()..];
+    }
+    out.push_str(rest);
+    out
+}
+
+#[test]
+fn the_inertials_leave_every_link_pose_bit_identical() {
+    let bare = without_inertials(UR5E_URDF);
+    assert!(!bare.contains("<inertial>") && UR5E_URDF.matches("<inertial>").count() == 6);
+    let with = Arc::new(ur5e().unwrap());
+    let without = Arc::new(parse_urdf(&bare, "bare ur5e.urdf", &ur5e_options()).unwrap());
+    let names = |t: &KinematicTree| t.links().iter().map(|l| l.name.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&with), names(&without));
+    for seed in 0..SEEDS {
+        let mut rng = ChaCha8Rng::seed_from_u64(2000 + seed);
+        let q: Vec<f64> = (0..6).map(|_| rng.gen_range(-TAU..TAU)).collect();
+        let (a, b) = (
+            KinematicState::new(with.clone(), &q).unwrap(),
+            KinematicState::new(without.clone(), &q).unwrap(),
+        );
+        for name in names(&with) {
+            let (pa, pb) = (
+                a.world_from(with.link(&name).unwrap()),
+                b.world_from(without.link(&name).unwrap()),
+            );
+            // Bit for bit: the same numbers, not merely close ones.
+            assert_eq!(pa.translation, pb.translation, "{name} at {q:?}");
+            assert_eq!(pa.rotation, pb.rotation, "{name} at {q:?}");
+        }
+    }
+}
+
+#[test]
+fn the_inertials_carry_the_published_masses_and_centres_of_mass() {
+    // Universal Robots' UR5e table: mass and centre of mass in DH frame i.
+    let published: [(&str, f64, [f64; 3]); 6] = [
+        ("shoulder_link", 3.761, [0.0, -0.02561, 0.00193]),
+        ("upper_arm_link", 8.058, [0.2125, 0.0, 0.11336]),
+        ("forearm_link", 2.846, [0.15, 0.0, 0.0265]),
+        ("wrist_1_link", 1.37, [0.0, -0.0018, 0.01634]),
+        ("wrist_2_link", 1.3, [0.0, 0.0018, 0.01634]),
+        ("wrist_3_link", 0.365, [0.0, 0.0, -0.001159]),
+    ];
+    let robot = urdf_rs::read_from_string(UR5E_URDF).unwrap();
+    for (i, (name, mass, c_dh)) in published.iter().enumerate() {
+        let link = robot.links.iter().find(|l| l.name == *name).unwrap();
+        let inertial = &link.inertial;
+        assert_eq!(inertial.mass.value, *mass, "{name}");
+        // DH frame i is the link's frame times the next joint's origin
+        // (a, 0, d)·Rot_x(alpha): the centre of mass read back into DH frame i.
+        let (a, d, alpha) = DH[i];
+        let c = Vector3::from(inertial.origin.xyz.0) - Vector3::new(a, 0.0, d);
+        let back = nalgebra::Rotation3::from_axis_angle(&Vector3::x_axis(), -alpha) * c;
+        assert!(
+            (back - Vector3::from(*c_dh)).nan_amax() < 1e-12,
+            "{name}: {back} is not {c_dh:?}"
+        );
+        let m = &inertial.inertia;
+        // A solid cylinder's tensor: positive, diagonal, the triangle inequality.
+        let (x, y, z) = (m.ixx, m.iyy, m.izz);
+        assert!(x > 0.0 && y > 0.0 && z > 0.0 && x + y >= z && y + z >= x && x + z >= y);
+        assert_eq!((m.ixy, m.ixz, m.iyz), (0.0, 0.0, 0.0));
+    }
+}

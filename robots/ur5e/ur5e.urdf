@@ -28,15 +28,74 @@
      zero offset), for every q.
 
      No <safety_controller>: Universal Robots publishes no soft limits, so the soft limits are the
-     hard ones. Kinematics only: no inertias, meshes or transmissions. -->
+     hard ones. No meshes or transmissions.
+
+     Dynamics (each moving link's inertial element), for a physics engine; the kinematics do not
+     read them:
+     - Published: the masses and centres of mass of the same FAQ 45257 table, UR5e,
+         link  mass [kg]  centre of mass in DH frame i [m]
+           1    3.761     (0, -0.02561,  0.00193)
+           2    8.058     (0.2125, 0,    0.11336)
+           3    2.846     (0.15,   0,    0.0265)
+           4    1.37      (0, -0.0018,   0.01634)
+           5    1.3       (0,  0.0018,   0.01634)
+           6    0.365     (0,  0,       -0.001159)
+       moved into each URDF link's frame: DH frame i is link i's frame times the origin of the
+       joint after it, so c_urdf = (a_i, 0, d_i) + Rot_x(alpha_i) c_dh (wrist_3_link: tool0's origin).
+     - Modelled: the inertia tensors. Universal Robots publishes none for the UR5e (the FAQ calls
+       them negligible at its size). Each link is a uniform solid cylinder about its centre of mass,
+       along the link's long axis (x for the upper arm and forearm, z for the others), of the radius
+       r and length L written at the link: I_axis = m r^2 / 2, I_perp = m (3 r^2 + L^2) / 12. -->
 <robot name="ur5e">
   <link name="base_link"/>
-  <link name="shoulder_link"/>
-  <link name="upper_arm_link"/>
-  <link name="forearm_link"/>
-  <link name="wrist_1_link"/>
-  <link name="wrist_2_link"/>
-  <link name="wrist_3_link"/>
+  <link name="shoulder_link">
+    <!-- 3.761 kg at UR's centre of mass; a solid cylinder along z, r = 0.06 m, L = 0.15 m -->
+    <inertial>
+      <origin xyz="0 -0.00193 0.13689" rpy="0 0 0"/>
+      <mass value="3.761"/>
+      <inertia ixx="0.010436775" ixy="0" ixz="0" iyy="0.010436775" iyz="0" izz="0.0067698"/>
+    </inertial>
+  </link>
+  <link name="upper_arm_link">
+    <!-- 8.058 kg at UR's centre of mass; a solid cylinder along x, r = 0.054 m, L = 0.425 m -->
+    <inertial>
+      <origin xyz="-0.2125 0 0.11336" rpy="0 0 0"/>
+      <mass value="8.058"/>
+      <inertia ixx="0.011748564" ixy="0" ixz="0" iyy="0.12716397" iyz="0" izz="0.12716397"/>
+    </inertial>
+  </link>
+  <link name="forearm_link">
+    <!-- 2.846 kg at UR's centre of mass; a solid cylinder along x, r = 0.04 m, L = 0.3922 m -->
+    <inertial>
+      <origin xyz="-0.2422 0 0.0265" rpy="0 0 0"/>
+      <mass value="2.846"/>
+      <inertia ixx="0.0022768" ixy="0" ixz="0" iyy="0.0376195759" iyz="0" izz="0.0376195759"/>
+    </inertial>
+  </link>
+  <link name="wrist_1_link">
+    <!-- 1.37 kg at UR's centre of mass; a solid cylinder along z, r = 0.04 m, L = 0.12 m -->
+    <inertial>
+      <origin xyz="0 -0.01634 0.1315" rpy="0 0 0"/>
+      <mass value="1.37"/>
+      <inertia ixx="0.002192" ixy="0" ixz="0" iyy="0.002192" iyz="0" izz="0.001096"/>
+    </inertial>
+  </link>
+  <link name="wrist_2_link">
+    <!-- 1.3 kg at UR's centre of mass; a solid cylinder along z, r = 0.04 m, L = 0.12 m -->
+    <inertial>
+      <origin xyz="0 0.01634 0.0979" rpy="0 0 0"/>
+      <mass value="1.3"/>
+      <inertia ixx="0.00208" ixy="0" ixz="0" iyy="0.00208" iyz="0" izz="0.00104"/>
+    </inertial>
+  </link>
+  <link name="wrist_3_link">
+    <!-- 0.365 kg at UR's centre of mass; a solid cylinder along z, r = 0.04 m, L = 0.04 m -->
+    <inertial>
+      <origin xyz="0 0 0.098441" rpy="0 0 0"/>
+      <mass value="0.365"/>
+      <inertia ixx="0.000194666667" ixy="0" ixz="0" iyy="0.000194666667" iyz="0" izz="0.000292"/>
+    </inertial>
+  </link>
   <link name="tool0"/>
   <joint name="shoulder_pan_joint" type="revolute">
     <parent link="base_link"/>

@@ -258,7 +258,7 @@ fn strings_in<'a>(value: &'a serde_json::Value, out: &mut std::collections::BTre
     }
 }
 
-fn robot(loaded: &LoadedSpec) -> Result<KinematicTree, SpecError> {
+pub(crate) fn robot(loaded: &LoadedSpec) -> Result<KinematicTree, SpecError> {
     let r = &loaded.spec.robot;
     let locked = r.locked.iter().map(|(k, v)| (k.clone(), *v)).collect();
     let tree = match (&r.model, &r.urdf) {
@@ -295,7 +295,7 @@ fn robot(loaded: &LoadedSpec) -> Result<KinematicTree, SpecError> {
 
 /// The spec's collision bodies: the robot's (the shipped set if asked for,
 /// then `bodies`) and the world's.
-fn collision_bodies(
+pub(crate) fn collision_bodies(
     loaded: &LoadedSpec,
     tree: &KinematicTree,
 ) -> Result<(Vec<Body>, Vec<Body>), SpecError> {

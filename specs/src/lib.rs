@@ -26,6 +26,7 @@ pub mod cli;
 #[cfg(feature = "cli")]
 pub mod compare;
 pub mod controller;
+pub mod description;
 pub mod kinematics_report;
 pub mod load;
 #[cfg(feature = "cli")]
