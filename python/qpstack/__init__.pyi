@@ -129,12 +129,22 @@ def run(
     overrides: Overrides = None,
     solver: Optional[str] = None,
     tasks: Tasks = None,
+    states: Optional[Path] = None,
 ) -> Dict[str, Any]:
     """Run the spec's scenario (a file, or a dict without ``overrides``) as ``qpstack run``
-    does; the summary as a dict. The loop runs without the GIL. Ctrl-C stops it at the end
+    does; the summary as a dict. ``states``: a CSV of measured states (``t``, ``q/<joint>``)
+    fed to the controller instead of its integrated command, as ``qpstack run --states``.
+    The loop runs without the GIL. Ctrl-C stops it at the end
     of a tick, writes what ran (``"complete": false``) and raises KeyboardInterrupt with the
     partial summary as ``.summary``; a Python task that raises or returns a wrong shape stops
     it the same way (ControllerError / ValueError, ``.summary``, ``__cause__``)."""
+
+def robot_description(spec: Union[Path, SpecDict], overrides: Overrides = None) -> Dict[str, Any]:
+    """The spec's robot and world for a physics engine: ``urdf`` (text), ``joints`` (``q``
+    order), ``mobile_base``, ``locked``, ``robot_bodies`` (``link``, ``pose`` 4×4 in the
+    link, ``shape``) and ``world_bodies`` (``name``, ``moving``, ``pose`` in the world,
+    ``shape``); a shape is ``{"sphere": {"centre", "radius"}}``, ``{"capsule": {"a", "b",
+    "radius"}}`` or ``{"box": {"half_extents"}}``. Raises SpecError."""
 
 def spec_dict(path: Path, overrides: Overrides = None) -> SpecDict:
     """The spec file as the dict ``Controller.from_dict`` and ``run`` take. Raises SpecError."""

@@ -6,6 +6,7 @@ mod bench_cmd;
 mod controller_api;
 mod custom_task;
 mod dense_fixture;
+mod description;
 mod fuzz;
 mod generic_specs;
 mod kinematics_cmd;

@@ -1,0 +1,141 @@
+"""qpstack driving the UR5e in MuJoCo (qpstack.mujoco): the loop closes on the physics'
+measured positions, the record is the physics', the shelf is never touched while the
+collision task is on, and a slow servo tracks visibly worse."""
+
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip(
+    "mujoco", reason="MuJoCo is not installed (pip install ./python[mujoco]); its loop is not tested"
+)
+
+import qpstack  # noqa: E402
+import qpstack.mujoco as qm  # noqa: E402
+
+from conftest import SPECS  # noqa: E402
+
+CIRCLE = SPECS / "ur5e_circle.ron"
+BOX = SPECS / "ur5e_box.ron"
+
+
+def columns(path, names):
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    return {n: np.array([float(r[n]) for r in rows]) for n in names}
+
+
+@pytest.fixture(scope="module")
+def circle(tmp_path_factory):
+    """ur5e_circle in MuJoCo with the default servo (20 Hz PD on the integrated command)."""
+    out = tmp_path_factory.mktemp("circle")
+    return out, qm.run(CIRCLE, out, settle=5.0)
+
+
+def test_the_circle_in_physics_tracks_as_the_kinematic_run_does(circle):
+    out, summary = circle
+    tool = summary["physics"]["tracking"]["tasks"]["arm/tool"]
+    # After the first turn (5 s): kinematic 4.1e-5 m, physics 4.0e-5 m (measured).
+    assert tool["kinematic"]["max"] < 1e-4, tool
+    assert tool["physics"]["max"] < 2e-4, tool
+    assert summary["physics"]["failed_ticks"] == 0 and summary["failed_ticks"] == 0
+    assert summary["physics"]["contacts"] == {"steps": 0, "pairs": []}
+    for f in ("timeseries.csv", "summary.json", "tracking.csv", "replay.html"):
+        assert (out / f).exists(), f
+    # summary.json on disk is the returned one, physics section included.
+    assert json.loads((out / "summary.json").read_text()) == summary
+    assert summary["ticks"] == 7500 and summary["physics"]["settings"]["steps_per_tick"] == 4
+
+
+def integration_gap(folder, joints):
+    """The largest |q[k+1] − (q[k] + q̇[k] Δt)| of a run's record (Δt = 1/500 s)."""
+    s = columns(folder / "timeseries.csv", [f"q/{j}" for j in joints] + [f"qd/{j}" for j in joints])
+    q = np.stack([s[f"q/{j}"] for j in joints], axis=1)
+    qd = np.stack([s[f"qd/{j}"] for j in joints], axis=1)
+    return np.abs(q[1:] - (q[:-1] + qd[:-1] / 500.0)).max()
+
+
+def test_the_record_holds_the_physics_states_not_the_integrated_command(circle, tmp_path):
+    out, _ = circle
+    joints = qpstack.Controller.from_spec(CIRCLE).joint_names
+    # The kinematic integrator's record is its own integration, to rounding...
+    qpstack.run(CIRCLE, out=tmp_path / "kinematic")
+    assert integration_gap(tmp_path / "kinematic", joints) < 1e-12
+    # ...the physics' is not: the servo lags and overshoots the command.
+    assert 1e-6 < integration_gap(out, joints) < 1e-2
+
+
+def test_a_slow_servo_tracks_worse_in_a_way_the_error_shows(tmp_path):
+    short = ["scenario.duration=6"]
+    fast = qm.run(CIRCLE, tmp_path / "fast", overrides=short, settle=5.0)
+    slow = qm.run(
+        CIRCLE, tmp_path / "slow", overrides=short, settle=5.0,
+        physics=qm.Physics(servo=qm.Servo(bandwidth=2.0)),
+    )
+    e = lambda s: s["physics"]["tracking"]["tasks"]["arm/tool"]["physics"]["max"]
+    # 20 Hz: 4e-5 m; 2 Hz: 2.5e-3 m (measured): the loop closes on the physics.
+    assert e(slow) > 20 * e(fast), (e(slow), e(fast))
+    # A velocity servo alone sags under gravity; without gravity it does not.
+    sag = qm.run(CIRCLE, tmp_path / "sag", overrides=short, settle=5.0,
+                 physics=qm.Physics(servo=qm.Servo(kind="velocity")))
+    weightless = qm.run(CIRCLE, tmp_path / "weightless", overrides=short, settle=5.0,
+                        physics=qm.Physics(gravity=False, servo=qm.Servo(kind="velocity")))
+    assert e(sag) > 10 * e(weightless), (e(sag), e(weightless))
+
+
+def test_the_tool_never_touches_the_shelf_while_the_collision_task_is_on(tmp_path):
+    summary = qm.run(BOX, tmp_path / "box")
+    assert summary["physics"]["contacts"] == {"steps": 0, "pairs": []}
+    assert summary["failed_ticks"] == 0
+    # The check can fail: a soft collision task lets the arm into the shelf, and the
+    # physics reports which geoms touched, when and how deep.
+    soft = qm.run(BOX, tmp_path / "soft", overrides=["stages.arm.tasks.box.weight=1"])
+    pairs = soft["physics"]["contacts"]["pairs"]
+    assert soft["physics"]["contacts"]["steps"] > 0 and pairs
+    assert all(p["geoms"][1].startswith("world/") and p["deepest"] < 0 for p in pairs), pairs
+
+
+def test_the_command_line_exit_code_says_whether_the_physics_touched(tmp_path):
+    run = lambda *a: subprocess.run([sys.executable, "-m", "qpstack.mujoco", str(BOX), *a],
+                                    capture_output=True, text=True)
+    ok = run("--out", str(tmp_path / "ok"))
+    assert ok.returncode == 0, ok.stderr
+    assert "no contact between the robot and the world" in ok.stdout
+    touched = run("--out", str(tmp_path / "touched"), "--set", "stages.arm.tasks.box.weight=1")
+    assert touched.returncode == 3, touched.stderr
+    assert "CONTACT" in touched.stdout
+    bad = run("--out", str(tmp_path / "bad"), "--rate", "1234")
+    assert bad.returncode == 1 and "whole multiple" in bad.stderr
+
+
+def test_what_it_cannot_simulate_is_refused_with_the_reason(tmp_path):
+    with pytest.raises(ValueError, match="fixed-base robots"):
+        qm.run(SPECS / "pr2_two_grippers.ron", tmp_path / "pr2")
+    with pytest.raises(ValueError, match="whole multiple"):
+        qm.run(CIRCLE, tmp_path / "rate", physics=qm.Physics(rate=1234.0))
+    with pytest.raises(ValueError, match="bandwidth"):
+        qm.run(CIRCLE, tmp_path / "bw", physics=qm.Physics(servo=qm.Servo(bandwidth=-1.0)))
+    with pytest.raises(ValueError, match="position"):
+        qm.Physics(servo=qm.Servo(kind="torque")).check()
+    with pytest.raises(ValueError, match="settle"):
+        qm.run(CIRCLE, tmp_path / "settle", settle=float("nan"))
+
+
+def test_the_model_carries_the_urdf_masses_and_the_spec_geometry():
+    sim = qm.model(BOX)
+    m = sim.model
+    masses = {m.body(i).name: m.body_mass[i] for i in range(m.nbody)}
+    assert masses["upper_arm_link"] == pytest.approx(8.058) and masses["wrist_3_link"] == pytest.approx(0.365)
+    # The collision geoms add no mass: the robot weighs what the URDF says.
+    assert sum(masses.values()) == pytest.approx(3.761 + 8.058 + 2.846 + 1.37 + 1.3 + 0.365)
+    assert len(sim.world_geoms) == 1 and len(sim.robot_geoms) == 6
+    shelf = sim.world_geoms[0]
+    assert list(m.geom_size[shelf]) == pytest.approx([0.15, 0.15, 0.05])
+    assert list(m.geom_pos[shelf]) == pytest.approx([-0.49, -0.13, 0.25])
+    # Effort limits from the URDF: 150 N·m at the shoulder, 28 at the wrists.
+    assert list(m.jnt_actfrcrange[m.joint("shoulder_pan_joint").id]) == [-150, 150]
+    assert list(m.jnt_actfrcrange[m.joint("wrist_3_joint").id]) == [-28, 28]
