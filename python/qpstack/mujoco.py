@@ -89,11 +89,14 @@ class Servo:
 @dataclass
 class Physics:
     """The simulated robot: MuJoCo's step rate (Hz; a whole number of steps per control
-    tick), gravity on or off, viscous joint damping (N·m·s/rad, every joint), the joints'
-    armature (reflected rotor inertia, kg·m², every joint) and the servo."""
+    tick), gravity on or off, the drives' gravity compensation (MuJoCo's ``gravcomp``
+    through the actuators, within their torque limits, as a robot controller's own
+    feed-forward), viscous joint damping (N·m·s/rad, every joint), the joints' armature
+    (reflected rotor inertia, kg·m², every joint) and the servo."""
 
     rate: float = 2000.0
     gravity: bool = True
+    gravity_compensation: bool = False
     damping: float = 0.0
     armature: float = 0.0
     servo: Servo = field(default_factory=Servo)
@@ -227,6 +230,12 @@ def model(
         if name in efforts:
             j.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
             j.actfrcrange = [-efforts[name], efforts[name]]
+        # Gravity compensated by the joint's drive, not by a force from nowhere.
+        j.actgravcomp = physics.gravity_compensation
+    if physics.gravity_compensation:
+        for body in mj.bodies:
+            if body.name != "world":
+                body.gravcomp = 1.0
     robot_geoms, world_geoms = [], []
     for b in description["robot_bodies"]:
         body = mj.body(b["link"])
@@ -421,7 +430,10 @@ def run(
         t_col = series[:, header.index("t")]
         with open(folder / "tracking.csv", "w", newline="") as f:
             w = csv.writer(f)
-            w.writerow(["t"] + [f"{c}/{which}" for c in columns for which in ("physics", "kinematic")])
+            # `<stage>/<task>/physics` and `/kinematic`: the error of each run.
+            w.writerow(
+                ["t"] + [f"{c[: -len('/value')]}/{which}" for c in columns for which in ("physics", "kinematic")]
+            )
             kin = {c: k_series[:, k_header.index(c)] for c in columns}
             phys = {c: series[:, header.index(c)] for c in columns}
             for i, t in enumerate(t_col):
@@ -445,6 +457,7 @@ def run(
             "settings": {
                 "rate": physics.rate,
                 "gravity": physics.gravity,
+                "gravity_compensation": physics.gravity_compensation,
                 "damping": physics.damping,
                 "armature": physics.armature,
                 "servo": asdict(physics.servo),
@@ -491,6 +504,9 @@ def _main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--solver", help="a backend instead of the spec's")
     parser.add_argument("--rate", type=float, default=2000.0, help="MuJoCo steps per second (default 2000)")
     parser.add_argument("--no-gravity", action="store_true", help="switch gravity off")
+    parser.add_argument(
+        "--gravity-compensation", action="store_true", help="the drives compensate gravity (within their torque limits)"
+    )
     parser.add_argument("--damping", type=float, default=0.0, help="joint damping, N·m·s/rad (default 0)")
     parser.add_argument("--armature", type=float, default=0.0, help="joint armature, kg·m² (default 0)")
     parser.add_argument("--servo", choices=["position", "velocity"], default="position")
@@ -501,6 +517,7 @@ def _main(argv: Optional[Sequence[str]] = None) -> int:
     physics = Physics(
         rate=args.rate,
         gravity=not args.no_gravity,
+        gravity_compensation=args.gravity_compensation,
         damping=args.damping,
         armature=args.armature,
         servo=Servo(kind=args.servo, bandwidth=args.bandwidth, damping_ratio=args.damping_ratio),

@@ -85,6 +85,10 @@ def test_a_slow_servo_tracks_worse_in_a_way_the_error_shows(tmp_path):
     weightless = qm.run(CIRCLE, tmp_path / "weightless", overrides=short, settle=5.0,
                         physics=qm.Physics(gravity=False, servo=qm.Servo(kind="velocity")))
     assert e(sag) > 10 * e(weightless), (e(sag), e(weightless))
+    # The drives' gravity compensation takes the sag away as well.
+    compensated = qm.run(CIRCLE, tmp_path / "compensated", overrides=short, settle=5.0,
+                         physics=qm.Physics(gravity_compensation=True, servo=qm.Servo(kind="velocity")))
+    assert e(sag) > 10 * e(compensated), (e(sag), e(compensated))
 
 
 def test_the_tool_never_touches_the_shelf_while_the_collision_task_is_on(tmp_path):
