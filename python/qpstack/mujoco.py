@@ -19,7 +19,7 @@ written as a CSV and the spec is run again on them (``qpstack.run(states=...)``,
 and ``replay.html``. The controller is deterministic, so the replay gives the commands
 the physics received; :func:`run` checks that it does, tick by tick. ``summary.json``
 gets a ``physics`` section: the engine and its settings, the contacts the physics saw
-(robot against world; never hidden), the wall time per control tick (controller and
+(robot against world; never hidden) and MuJoCo's warnings, the wall time per control tick (controller and
 physics apart) and each tracking task's error against the ideal kinematic run
 (``tracking.csv`` holds both per tick).
 
@@ -400,6 +400,12 @@ def run(
             contact_steps += touching
         physics_us.append((time.perf_counter() - stepped) * 1e6)
         controller_us.append((stepped - started) * 1e6)
+    # MuJoCo's own alarms (a diverging simulation is reset by MuJoCo: never hidden).
+    warnings = {
+        name: int(d.warning[int(w)].number)
+        for name, w in mujoco.mjtWarning.__members__.items()
+        if w != mujoco.mjtWarning.mjNWARNING and d.warning[int(w)].number
+    }
     temporary = out is None
     folder = Path(tempfile.mkdtemp(prefix="qpstack-mujoco-")) if temporary else Path(out)
     scratch = Path(tempfile.mkdtemp(prefix="qpstack-mujoco-states-"))
@@ -463,6 +469,7 @@ def run(
                 "servo": asdict(physics.servo),
                 "steps_per_tick": substeps,
             },
+            "warnings": warnings,
             "failed_ticks": len(failed),
             "first_failure": (f"t = {failed[0][0]:.3f} s: {failed[0][1]}" if failed else None),
             "contacts": {
@@ -542,8 +549,11 @@ def _main(argv: Optional[Sequence[str]] = None) -> int:
             print(f"  CONTACT {c['geoms'][0]} – {c['geoms'][1]} from t = {c['first']:.3f} s, deepest {c['deepest']:.2e} m")
     else:
         print("  no contact between the robot and the world")
+    for name, count in p["warnings"].items():
+        print(f"  MUJOCO WARNING {name} ×{count}")
     print(f"  failed ticks {p['failed_ticks']}; wrote {args.out}")
-    return 3 if p["failed_ticks"] or contacts["pairs"] or not summary.get("complete", True) else 0
+    trouble = p["failed_ticks"] or contacts["pairs"] or p["warnings"] or not summary.get("complete", True)
+    return 3 if trouble else 0
 
 
 if __name__ == "__main__":

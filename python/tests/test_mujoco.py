@@ -44,6 +44,7 @@ def test_the_circle_in_physics_tracks_as_the_kinematic_run_does(circle):
     assert tool["physics"]["max"] < 2e-4, tool
     assert summary["physics"]["failed_ticks"] == 0 and summary["failed_ticks"] == 0
     assert summary["physics"]["contacts"] == {"steps": 0, "pairs": []}
+    assert summary["physics"]["warnings"] == {}
     for f in ("timeseries.csv", "summary.json", "tracking.csv", "replay.html"):
         assert (out / f).exists(), f
     # summary.json on disk is the returned one, physics section included.
