@@ -8,6 +8,39 @@
 
 use nalgebra::{Dim, Matrix, RawStorage};
 
+/// Whether every entry is finite, in one branch-free pass (`x·0` is 0 for a
+/// finite `x`, NaN for an infinite or NaN one; four running sums let the
+/// compiler use vector instructions): the hot path's check of a matrix it
+/// is about to use, several times cheaper than `all(is_finite)`.
+pub fn all_finite(values: &[f64]) -> bool {
+    let mut acc = [0.0f64; 4];
+    let chunks = values.chunks_exact(4);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for (a, x) in acc.iter_mut().zip(c) {
+            *a += x * 0.0;
+        }
+    }
+    let tail: f64 = rest.iter().map(|x| x * 0.0).sum();
+    (acc[0] + acc[1] + acc[2] + acc[3] + tail) == 0.0
+}
+
+/// Whether every entry is within `±limit` (a NaN is not), in one pass
+/// without a branch per entry; the hot path's test before it looks for the
+/// entry to name.
+pub fn all_within(values: &[f64], limit: f64) -> bool {
+    let outside = |x: &f64| usize::from(!(x.abs() <= limit));
+    let mut count = [0usize; 4];
+    let chunks = values.chunks_exact(4);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for (n, x) in count.iter_mut().zip(c) {
+            *n += outside(x);
+        }
+    }
+    count.iter().sum::<usize>() + rest.iter().map(outside).sum::<usize>() == 0
+}
+
 /// The larger of `a` and `b`, NaN if either is: `f64::max` for folding
 /// error measures (`fold(0.0, nan_max)`, `worst = nan_max(worst, e)`).
 pub fn nan_max(a: f64, b: f64) -> f64 {

@@ -288,7 +288,7 @@ pub struct QpData<'a> {
 
 /// The first non-finite entry of a matrix, counted row-major.
 fn check_finite(what: &'static str, m: &DMatrix<f64>) -> Result<(), QpError> {
-    if m.as_slice().iter().all(|v| v.is_finite()) {
+    if crate::numeric::all_finite(m.as_slice()) {
         return Ok(());
     }
     let cols = m.ncols();
@@ -303,6 +303,9 @@ fn check_finite(what: &'static str, m: &DMatrix<f64>) -> Result<(), QpError> {
 
 /// The first non-finite entry of a vector.
 fn check_finite_vector(what: &'static str, v: &DVector<f64>) -> Result<(), QpError> {
+    if crate::numeric::all_finite(v.as_slice()) {
+        return Ok(());
+    }
     match v.as_slice().iter().position(|v| !v.is_finite()) {
         Some(index) => Err(QpError::NonFinite {
             what,
@@ -352,11 +355,16 @@ fn check_bounds(l: &DVector<f64>, u: &DVector<f64>) -> Result<(), QpError> {
 fn check_symmetric(p: &DMatrix<f64>) -> Result<(), QpError> {
     let n = p.nrows();
     let s = p.as_slice();
+    // Column-major: (r, c) is at c·n + r. A stage writes both triangles with
+    // the same numbers: exactly symmetric, no scale needed.
+    let exact = (0..n).all(|c| (0..c).all(|r| s[c * n + r] == s[r * n + c]));
+    if exact {
+        return Ok(());
+    }
     let scale = s.iter().fold(1.0f64, |w, v| w.max(v.abs()));
     let mut worst = (0.0, 0, 0);
     for r in 0..n {
         for c in r + 1..n {
-            // Column-major: (r, c) is at c·n + r.
             let d = (s[c * n + r] - s[r * n + c]).abs();
             if d > worst.0 {
                 worst = (d, r, c);

@@ -2,8 +2,14 @@
 //!
 //! `l ≤ Ax ≤ u` maps to Clarabel's `Ax + s = b, s ∈ K`: rows with `l = u` go
 //! to the zero cone, each finite upper bound to `Ax + s = u, s ≥ 0`, each
-//! finite lower bound to `−Ax + s = −l, s ≥ 0`. Clarabel cannot warm-start,
-//! so every solve sets the problem up anew.
+//! finite lower bound to `−Ax + s = −l, s ≥ 0`.
+//!
+//! An interior point cannot warm-start from the last answer, but its set-up
+//! (the equilibration, the KKT system's symbolic factorisation) can be kept:
+//! when the next problem has the same rows and the same nonzero pattern of
+//! `P` and `A` (a stage's QP, tick after tick), only the numbers are written
+//! into the kept solver (Clarabel's `update_data`, under the first problem's
+//! scaling). A problem of another shape sets a new one up.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
@@ -39,36 +45,103 @@ impl Default for ClarabelSettings {
     }
 }
 
-/// The Clarabel backend.
-#[derive(Debug, Clone, Default)]
+/// The Clarabel backend, with the set-up solvers of the problem shapes met
+/// lately (a stage solves its priority levels, of different shapes, with
+/// one backend).
+#[derive(Default)]
 pub struct Clarabel {
     settings: ClarabelSettings,
+    kept: Vec<Kept>,
+}
+
+/// How many problem shapes a [`Clarabel`] keeps a solver for.
+const SHAPES_KEPT: usize = 8;
+
+/// A set-up solver and the shape of the problem it was set up for: the
+/// rows of its `A` (row of the problem's `A`, sign; the equalities first)
+/// and the nonzero patterns of `P`'s upper triangle and of that `A`.
+struct Kept {
+    rows: Vec<(usize, f64)>,
+    pattern: [Pattern; 2],
+    solver: DefaultSolver<f64>,
+}
+
+impl std::fmt::Debug for Clarabel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Clarabel")
+            .field("settings", &self.settings)
+            .field("kept", &self.kept.len())
+            .finish()
+    }
+}
+
+impl Clone for Clarabel {
+    /// The settings; the clone sets its own solver up.
+    fn clone(&self) -> Self {
+        Self::new(self.settings.clone())
+    }
 }
 
 impl Clarabel {
     /// A backend with these settings.
     pub fn new(settings: ClarabelSettings) -> Self {
-        Self { settings }
+        Self {
+            settings,
+            kept: Vec::new(),
+        }
     }
 }
 
-fn csc(m: &DMatrix<f64>, upper_only: bool) -> CscMatrix<f64> {
+/// A sparsity pattern: a CSC matrix's column pointers and row indices.
+type Pattern = (Vec<usize>, Vec<usize>);
+
+/// `m` (its upper triangle with `upper_only`) in CSC form: on the pattern
+/// `keep` when every nonzero of `m` lies in it (its other entries explicit
+/// zeros; `true`), else on the union of `keep` and `m`'s nonzeros (`false`),
+/// so that a kept pattern grows to cover the entries that come and go.
+fn csc(m: &DMatrix<f64>, upper_only: bool, keep: Option<&Pattern>) -> (CscMatrix<f64>, bool) {
     let (rows, cols) = m.shape();
+    let last = |c: usize| if upper_only { (c + 1).min(rows) } else { rows };
+    if let Some((colptr, rowval)) = keep {
+        if colptr.len() == cols + 1 {
+            let nzval: Vec<f64> = (0..cols)
+                .flat_map(|c| {
+                    rowval[colptr[c]..colptr[c + 1]]
+                        .iter()
+                        .map(move |&r| (r, c))
+                })
+                .map(|(r, c)| m[(r, c)])
+                .collect();
+            let inside = nzval.iter().filter(|v| **v != 0.0).count();
+            let all: usize = (0..cols)
+                .map(|c| (0..last(c)).filter(|&r| m[(r, c)] != 0.0).count())
+                .sum();
+            if inside == all {
+                return (
+                    CscMatrix::new(rows, cols, colptr.clone(), rowval.clone(), nzval),
+                    true,
+                );
+            }
+        }
+    }
+    let kept = |r: usize, c: usize| {
+        keep.filter(|(colptr, _)| colptr.len() == cols + 1)
+            .is_some_and(|(colptr, rowval)| rowval[colptr[c]..colptr[c + 1]].contains(&r))
+    };
     let mut colptr = Vec::with_capacity(cols + 1);
     let (mut rowval, mut nzval) = (Vec::new(), Vec::new());
     colptr.push(0);
     for c in 0..cols {
-        let last = if upper_only { c + 1 } else { rows };
-        for r in 0..last.min(rows) {
+        for r in 0..last(c) {
             let v = m[(r, c)];
-            if v != 0.0 {
+            if v != 0.0 || kept(r, c) {
                 rowval.push(r);
                 nzval.push(v);
             }
         }
         colptr.push(rowval.len());
     }
-    CscMatrix::new(rows, cols, colptr, rowval, nzval)
+    (CscMatrix::new(rows, cols, colptr, rowval, nzval), false)
 }
 
 /// The loosest tolerance a stalled solve is retried at.
@@ -114,7 +187,23 @@ impl QpSolver for Clarabel {
             problem: Box::new(qp.clone()),
         };
         let q: Vec<f64> = qp.q().iter().copied().collect();
-        let (p, a) = (csc(qp.p(), true), csc(&big_a, false));
+        // On the kept solver's patterns where its rows are these.
+        // The same variables (P's column pointers) and rows.
+        let same_rows = |k: &Kept| {
+            k.pattern[0].0.len() == n + 1
+                && k.rows.len() == rows.len()
+                && k.rows
+                    .iter()
+                    .zip(&rows)
+                    .all(|(k, r)| k.0 == r.0 && k.1 == r.1)
+        };
+        let slot = self.kept.iter().position(same_rows);
+        let layout = slot.map(|i| &self.kept[i]);
+        let (p, p_fits) = csc(qp.p(), true, layout.map(|k| &k.pattern[0]));
+        let (a, a_fits) = csc(&big_a, false, layout.map(|k| &k.pattern[1]));
+        let mut fits = layout.is_some() && p_fits && a_fits;
+        // The kept solver of these rows leaves the list while it is used.
+        let mut of_rows = slot.map(|i| self.kept.swap_remove(i));
         let s = &self.settings;
         // Tight tolerances first; an interior point can stall short of them
         // on degenerate problems (a singular P, redundant rows), and its
@@ -150,14 +239,56 @@ impl QpSolver for Clarabel {
                 max_iter: s.max_iter,
                 verbose: false,
                 equilibrate_enable: equilibrate,
+                // Both would change the problem's structure and forbid updates.
+                presolve_enable: false,
+                input_sparse_dropzeros: false,
                 ..DefaultSettings::default()
             };
-            let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
-                .map_err(|e| failed(format!("set-up: {e:?}")))?;
-            solver.solve();
-            iterations += solver.info.iterations;
             let tight = tolerance <= s.tol_gap.min(s.tol_feas);
-            let status = match solver.solution.status {
+            // The first attempt runs on the kept solver, its numbers
+            // updated, where the problem has its shape; retries (other
+            // settings) and other shapes set a solver up, and a first
+            // attempt's solver is kept for the next problem.
+            let first = tight && equilibrate;
+            let reused = match of_rows.take().filter(|_| first && fits) {
+                Some(mut k) => {
+                    let updated = k.solver.update_settings(settings.clone()).is_ok()
+                        && k.solver.update_data(&p.nzval, &q, &a.nzval, &b).is_ok();
+                    updated.then_some(k)
+                }
+                None => None,
+            };
+            let from_kept = reused.is_some();
+            let mut current = match reused {
+                Some(k) => k,
+                None => Kept {
+                    rows: rows.iter().map(|r| (r.0, r.1)).collect(),
+                    pattern: [
+                        (p.colptr.clone(), p.rowval.clone()),
+                        (a.colptr.clone(), a.rowval.clone()),
+                    ],
+                    solver: DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
+                        .map_err(|e| failed(format!("set-up: {e:?}")))?,
+                },
+            };
+            current.solver.solve();
+            let solver = &current.solver;
+            iterations += solver.info.iterations;
+            let status = solver.solution.status;
+            if from_kept && status != SolverStatus::Solved {
+                // The kept scaling may not suit these numbers: the same
+                // attempt again, on a fresh set-up.
+                fits = false;
+                continue;
+            }
+            let x = DVector::from_vec(solver.solution.x.clone());
+            if first && solver.is_data_update_allowed() {
+                if self.kept.len() >= SHAPES_KEPT {
+                    self.kept.remove(0);
+                }
+                self.kept.push(current);
+            }
+            let status = match status {
                 SolverStatus::Solved if tight => QpStatus::Solved,
                 SolverStatus::AlmostSolved
                 | SolverStatus::InsufficientProgress
@@ -200,7 +331,6 @@ impl QpSolver for Clarabel {
                     )))
                 }
             };
-            let x = DVector::from_vec(solver.solution.x.clone());
             return Ok(QpSolution {
                 objective: qp.objective(&x),
                 x,

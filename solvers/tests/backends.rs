@@ -231,3 +231,47 @@ fn a_panic_inside_a_backend_is_a_solve_error_and_the_next_solve_works() {
     let s = solver.solve(&qp).unwrap();
     assert!((s.x - DVector::from_row_slice(&[-1.0, 1.0])).nan_amax() < 1e-12);
 }
+
+#[cfg(feature = "clarabel")]
+#[test]
+fn clarabel_keeps_a_solver_per_shape_and_answers_like_a_fresh_one() {
+    use qpstack_solvers::clarabel::Clarabel;
+    // Two shapes in turn (a stage's two levels), and a P whose (0, 1)
+    // entry is zero on the first ticks and not after (the kept pattern grows).
+    let mut kept = Clarabel::default();
+    for tick in 0..12 {
+        let mut rng = ChaCha8Rng::seed_from_u64(2000 + tick % 4);
+        let (mut qp, _) = known_qp(&mut rng, 6, 8);
+        if tick < 6 {
+            let (q, a, l, u) = (
+                qp.q().clone(),
+                qp.a().clone(),
+                qp.l().clone(),
+                qp.u().clone(),
+            );
+            // Still positive definite: the diagonal outweighs the entry taken out.
+            let mut p = qp.p() + DMatrix::identity(6, 6) * 10.0;
+            p[(0, 1)] = 0.0;
+            p[(1, 0)] = 0.0;
+            qp = QpProblem::new(p, q, a, l, u).unwrap();
+        }
+        let (other, _) = known_qp(&mut rng, 4, 5);
+        for problem in [&qp, &other] {
+            // As close to the exact answer as a fresh set-up gets.
+            let exact = Backend::Dense.solver().unwrap().solve(problem).unwrap().x;
+            let off = |x: &DVector<f64>| (x - &exact).nan_amax();
+            let (s, fresh) = (
+                kept.solve(problem).unwrap(),
+                Clarabel::default().solve(problem).unwrap(),
+            );
+            assert!(
+                off(&s.x) <= (10.0 * off(&fresh.x)).max(1e-6),
+                "tick {tick}: kept {:e}, fresh {:e} from the exact answer",
+                off(&s.x),
+                off(&fresh.x)
+            );
+        }
+    }
+    // One solver per shape was kept.
+    assert!(format!("{kept:?}").contains("kept: 2"), "{kept:?}");
+}

@@ -354,33 +354,47 @@ fn mul_into(a: &DMatrix<f64>, b: &DMatrix<f64>, out: &mut DMatrix<f64>) {
     }
 }
 
-/// `P[..k, ..k] += α GᵀG` for a task's `G` (`dim × k`), equal to nalgebra's
-/// `gemm_tr(α, G, G, 1)` to the bit, over slices and skipping `G`'s zero
-/// columns (a coordination's gradient is zero over the other arm's joints):
-/// a zero column's products are exact zeros, so the sums are unchanged.
-/// `nonzero` is scratch (no allocation once sized).
+/// `P[..k, ..k] += α GᵀG` for a task's `G` (`dim × k`), over slices,
+/// skipping `G`'s zero columns and, within a pair of columns, the rows
+/// where either is zero (each column's nonzero rows span a range): a
+/// coordination's gradient is zero over the other arm's joints, a posture's
+/// is an identity whose columns never overlap, and a skipped product is an
+/// exact zero. `nonzero` is scratch (no allocation once sized): each
+/// nonzero column and its rows' range.
 fn add_gram(
     p: &mut DMatrix<f64>,
     k: usize,
     alpha: f64,
     g: &DMatrix<f64>,
-    nonzero: &mut Vec<usize>,
+    nonzero: &mut Vec<(usize, usize, usize)>,
 ) {
     let (dim, n) = (g.nrows(), p.nrows());
     let g = g.as_slice();
     let column = |j: usize| &g[j * dim..(j + 1) * dim];
     nonzero.clear();
-    nonzero.extend((0..k).filter(|&j| column(j).iter().any(|&v| v != 0.0)));
+    nonzero.extend((0..k).filter_map(|j| {
+        let c = column(j);
+        let first = c.iter().position(|&v| v != 0.0)?;
+        // A nonzero exists, so the last is found.
+        let last = c.iter().rposition(|&v| v != 0.0).unwrap_or(first);
+        Some((j, first, last + 1))
+    }));
     let p = p.as_mut_slice();
     // (GᵀG)ᵢⱼ and (GᵀG)ⱼᵢ are the same products summed in the same order:
     // one dot for both.
-    for (t, &j) in nonzero.iter().enumerate() {
-        for &i in &nonzero[..t] {
-            let v = alpha * dot(column(i), column(j));
+    for (t, &(j, j_from, j_to)) in nonzero.iter().enumerate() {
+        let cj = column(j);
+        for &(i, i_from, i_to) in &nonzero[..t] {
+            let (from, to) = (i_from.max(j_from), i_to.min(j_to));
+            if from >= to {
+                continue;
+            }
+            let v = alpha * dot(&column(i)[from..to], &cj[from..to]);
             p[j * n + i] += v;
             p[i * n + j] += v;
         }
-        p[j * n + j] += alpha * dot(column(j), column(j));
+        let own = &cj[j_from..j_to];
+        p[j * n + j] += alpha * dot(own, own);
     }
 }
 
@@ -551,8 +565,8 @@ struct RowScratch {
     gx: DVector<f64>,
     /// `b − G x*` of a least-squares cost.
     b: DVector<f64>,
-    /// The nonzero columns of `G N`, for [`add_gram`].
-    nonzero: Vec<usize>,
+    /// The nonzero columns of `G N` and their rows' ranges, for [`add_gram`].
+    nonzero: Vec<(usize, usize, usize)>,
 }
 
 impl Default for RowScratch {

@@ -6,6 +6,7 @@
 
 use super::{Constraint, StageError, LARGEST_ENTRY};
 use crate::constraint::Relation;
+use crate::numeric::all_within;
 use crate::task::Context;
 use nalgebra::{DMatrix, DVector};
 
@@ -104,6 +105,8 @@ pub(super) struct Buffers {
     dt: Vec<DVector<f64>>,
     /// Known velocities, zero on the stage's own columns.
     outside: DVector<f64>,
+    /// Whether any of them is nonzero (else no row's bounds move).
+    moving: bool,
 }
 
 impl Buffers {
@@ -114,6 +117,7 @@ impl Buffers {
         for &c in columns {
             self.outside[c] = 0.0;
         }
+        self.moving = self.outside.iter().any(|&k| k != 0.0);
     }
 
     /// The known velocities, zero on the stage's own columns.
@@ -186,14 +190,22 @@ pub(super) fn linearise(
         }
     };
     let within = |v: &f64| v.abs() <= LARGEST_ENTRY;
-    if let Some(&g) = entries.iter().find(|g| !within(g)) {
-        return Err(refuse("gradient", g));
+    if !all_within(entries, LARGEST_ENTRY) {
+        if let Some(&g) = entries.iter().find(|g| !within(g)) {
+            return Err(refuse("gradient", g));
+        }
     }
     for r in 0..dim {
-        // Known velocities of columns outside the stage move right.
-        // Row r of the column-major gradient: every dim-th entry from r.
-        let row = entries.iter().skip(r).step_by(dim);
-        let shift: f64 = row.zip(outside).map(|(g, k)| g * k).sum();
+        // Known velocities of columns outside the stage move right (none
+        // move in a stage that solves all of them: no shift, as the sum of
+        // zero products would give). Row r of the column-major gradient:
+        // every dim-th entry from r.
+        let shift: f64 = if bufs.moving {
+            let row = entries.iter().skip(r).step_by(dim);
+            row.zip(outside).map(|(g, k)| g * k).sum()
+        } else {
+            0.0
+        };
         for (what, v) in [("value", lin.value[r]), ("time derivative", dt[r])] {
             if !within(&v) {
                 return Err(refuse(what, v));
