@@ -69,13 +69,17 @@ class Servo:
     ratio ``ζ`` on the joint's own inertia ``M_jj`` (MuJoCo's joint-space inertia at the
     start, armature included): ``kp = ω² M_jj``, ``kd = 2ζω M_jj`` for the position servo
     (a critically damped second-order loop at ``ζ = 1``), ``kd = ω M_jj`` for the velocity
-    servo (a first-order lag of time constant ``1/ω``). The torque is limited to the URDF's
-    ``effort`` of each joint (MuJoCo's joint ``actfrcrange``).
+    servo (a first-order lag of time constant ``1/ω``). ``kp`` and ``kd``, one per joint in
+    ``q`` order (N·m/rad, N·m·s/rad), give the gains outright instead (``kp`` only for the
+    position servo). The torque is limited to the URDF's ``effort`` of each joint (MuJoCo's
+    joint ``actfrcrange``).
     """
 
     kind: str = "position"
     bandwidth: float = 20.0
     damping_ratio: float = 1.0
+    kp: Optional[Sequence[float]] = None
+    kd: Optional[Sequence[float]] = None
 
     def check(self) -> None:
         if self.kind not in ("position", "velocity"):
@@ -84,6 +88,30 @@ class Servo:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"servo {name} {v!r}: a positive number")
+        if self.kp is not None and self.kind == "velocity":
+            raise ValueError("servo kp: a velocity servo has no position gain")
+        for name in ("kp", "kd"):
+            gains = getattr(self, name)
+            if gains is not None and not all(math.isfinite(g) and g >= 0 for g in gains):
+                raise ValueError(f"servo {name} {list(gains)!r}: one number ≥ 0 per joint")
+
+    def gains(self, inertia: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """``(kp, kd)`` per joint for the joints' inertias ``M_jj`` (``kp`` zero for the
+        velocity servo)."""
+        omega = 2 * math.pi * self.bandwidth
+        if self.kind == "position":
+            kp, kd = omega**2 * inertia, 2 * self.damping_ratio * omega * inertia
+        else:
+            kp, kd = np.zeros_like(inertia), omega * inertia
+        for name, given in (("kp", self.kp), ("kd", self.kd)):
+            if given is not None:
+                if len(given) != len(inertia):
+                    raise ValueError(f"servo {name}: {len(given)} gains for {len(inertia)} joints")
+                if name == "kp":
+                    kp = np.asarray(given, dtype=float)
+                else:
+                    kd = np.asarray(given, dtype=float)
+        return kp, kd
 
 
 @dataclass
@@ -268,20 +296,16 @@ def model(
     mujoco.mj_forward(m, d)
     full = np.zeros((m.nv, m.nv))
     mujoco.mj_fullM(m, d, full)
-    inertia = full[qvel, qvel]
-    omega = 2 * math.pi * physics.servo.bandwidth
+    kps, kds = physics.servo.gains(full[qvel, qvel])
     pos_ids = []
     vel_ids = []
-    for name, mjj in zip(joints, inertia):
+    for name, kp, kd in zip(joints, kps, kds):
         if physics.servo.kind == "position":
-            kp, kd = omega**2 * mjj, 2 * physics.servo.damping_ratio * omega * mjj
             a = m.actuator(f"position/{name}")
             # force = kp·ctrl − kp·q: a position servo on ctrl = q_ref.
             a.gainprm[0], a.biasprm[:3] = kp, [0.0, -kp, 0.0]
             a.gaintype, a.biastype = mujoco.mjtGain.mjGAIN_FIXED, mujoco.mjtBias.mjBIAS_AFFINE
             pos_ids.append(a.id)
-        else:
-            kd = omega * mjj
         a = m.actuator(f"velocity/{name}")
         # force = kd·ctrl − kd·q̇: a velocity servo on ctrl = v (q̇ taken implicitly).
         a.gainprm[0], a.biasprm[:3] = kd, [0.0, 0.0, -kd]
@@ -466,7 +490,8 @@ def run(
                 "gravity_compensation": physics.gravity_compensation,
                 "damping": physics.damping,
                 "armature": physics.armature,
-                "servo": asdict(physics.servo),
+                "servo": {k: (list(map(float, v)) if isinstance(v, (list, tuple, np.ndarray)) else v)
+                          for k, v in asdict(physics.servo).items()},
                 "steps_per_tick": substeps,
             },
             "warnings": warnings,

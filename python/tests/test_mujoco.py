@@ -130,6 +130,25 @@ def test_what_it_cannot_simulate_is_refused_with_the_reason(tmp_path):
         qm.run(CIRCLE, tmp_path / "settle", settle=float("nan"))
 
 
+def test_gains_given_outright_are_the_actuators_gains():
+    kp, kd = [4000.0, 5000.0, 3000.0, 200.0, 150.0, 20.0], [80.0, 90.0, 60.0, 4.0, 3.0, 0.5]
+    sim = qm.model(CIRCLE, qm.Physics(servo=qm.Servo(kp=kp, kd=kd)))
+    m = sim.model
+    assert [m.actuator_gainprm[a][0] for a in sim.position_actuators] == kp
+    assert [-m.actuator_biasprm[a][1] for a in sim.position_actuators] == kp
+    assert [m.actuator_gainprm[a][0] for a in sim.velocity_actuators] == kd
+    # From the bandwidth: kp = ω² M_jj, kd = 2ζω M_jj on each joint's own inertia.
+    derived = qm.model(CIRCLE)
+    d = derived.model
+    ratio = [d.actuator_gainprm[p][0] / d.actuator_gainprm[v][0]
+             for p, v in zip(derived.position_actuators, derived.velocity_actuators)]
+    assert ratio == pytest.approx([2 * np.pi * 20.0 / 2] * 6)
+    with pytest.raises(ValueError, match="6 joints"):
+        qm.model(CIRCLE, qm.Physics(servo=qm.Servo(kd=[1.0, 2.0])))
+    with pytest.raises(ValueError, match="no position gain"):
+        qm.Physics(servo=qm.Servo(kind="velocity", kp=kp)).check()
+
+
 def test_the_model_carries_the_urdf_masses_and_the_spec_geometry():
     sim = qm.model(BOX)
     m = sim.model
