@@ -29,7 +29,7 @@ pub fn all_finite(values: &[f64]) -> bool {
 /// without a branch per entry; the hot path's test before it looks for the
 /// entry to name.
 pub fn all_within(values: &[f64], limit: f64) -> bool {
-    let outside = |x: &f64| usize::from(!(x.abs() <= limit));
+    let outside = |x: &f64| usize::from(x.abs() > limit || x.is_nan());
     let mut count = [0usize; 4];
     let chunks = values.chunks_exact(4);
     let rest = chunks.remainder();
@@ -173,6 +173,26 @@ mod tests {
         assert!(max_abs_diff(&[1.0, f64::NAN], &[1.0, 0.0]).is_nan());
         assert_eq!(max_abs_diff(&[1.0], &[]), f64::INFINITY);
         assert_eq!(max_abs_diff(&[1.0, 5.0], &[1.5, 4.0]), 1.0);
+    }
+
+    #[test]
+    fn all_finite_and_all_within_find_one_bad_entry_anywhere() {
+        // Every length through two chunks and a remainder, the bad entry at every place.
+        for len in 0..11 {
+            let ok = vec![-0.0; len];
+            assert!(all_finite(&ok) && all_within(&ok, 1.0));
+            for at in 0..len {
+                for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                    let mut v = vec![1e300; len];
+                    v[at] = bad;
+                    assert!(!all_finite(&v), "{bad} at {at} of {len}");
+                    assert!(!all_within(&v, f64::MAX), "{bad} at {at} of {len}");
+                }
+                let mut v = vec![2.0; len];
+                v[at] = -2.5;
+                assert!(all_finite(&v) && !all_within(&v, 2.0) && all_within(&v, 2.5));
+            }
+        }
     }
 
     #[test]
