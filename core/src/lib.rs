@@ -10,9 +10,9 @@
 //! objective traits ([`task`]), and stages and stacks of QPs ([`stage`]).
 //!
 //! Conventions: twists are `[v; ω]` (linear first), wrenches `[f; τ]`,
-//! SI units, `f64` only. Equation numbers refer to the paper in
-//! `paper/vkc-dual-arm-paper.md` (Wang et al., "Cooperative control of a
-//! serial-to-parallel structure using a virtual kinematic chain").
+//! SI units, `f64` only. Equation numbers refer to Wang et al.,
+//! "Cooperative control of a serial-to-parallel structure using a virtual
+//! kinematic chain" (the paper whose PR2 controller the project ships).
 #![deny(missing_docs)]
 
 pub mod chain;

@@ -4,9 +4,11 @@
 //! The method starts from the unconstrained minimum `x = −P⁻¹q` and adds the
 //! most violated constraint at each step, keeping the dual iterate feasible;
 //! a constraint whose multiplier would change sign is dropped. Equalities
-//! are added first and never dropped. Every step solves the small system of
-//! the active set exactly (Cholesky of `P`, then of `NᵀP⁻¹N`), so the answer
-//! is exact to rounding where the optimum is unique.
+//! are added first and never dropped. The unconstrained minimum comes from
+//! the Cholesky factor of `P`; each step's primal and dual directions from
+//! the active set's KKT system `[P N; Nᵀ 0]`, LU-factored; the final active
+//! set's KKT system is refined iteratively. So the answer is exact to
+//! rounding where the optimum is unique.
 //!
 //! The method runs on an *equilibrated* copy of the problem: Ruiz scaling
 //! of the KKT matrix `[P Aᵀ; A 0]` by powers of two (exact in floating

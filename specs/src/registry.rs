@@ -8,11 +8,13 @@ use serde::de::DeserializeOwned;
 use std::collections::BTreeMap;
 
 /// Why a custom task could not be made.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RegistryError {
     /// No task is registered under the name.
+    #[error("no custom task is registered under this name")]
     Unknown,
     /// The constructor refused its parameters; says why.
+    #[error("{0}")]
     Invalid(String),
 }
 

@@ -10,7 +10,10 @@
 //! - (5): `F_v` carried by each gripper, one task per arm (the naive one).
 //!
 //! `F_v` carried by a gripper keeps the two frames' velocities
-//! rigid-body consistent (`reproduction-notes.md`, point 1).
+//! rigid-body consistent: (5)–(8) equate velocities of frames on one rigid
+//! body, which holds for the twist of one common point (`F_v`'s, carried by
+//! each gripper), not for each frame's own origin velocity (those differ by
+//! `ω × (p₂ − p₁)` whenever the table turns).
 
 use crate::buffer::JacobianBuffer;
 use crate::frame::{pose_error, write_gradient, write_time_derivative, write_value, Part};

@@ -12,7 +12,7 @@ use qpstack_core::world::{Frame, World};
 
 /// (2): `Δε`, the vector part of the quaternion of `R_dᵀ R_e1ᵀ R_e2`, with
 /// the propagation `ε̇ = ½(ηI − S(ε)) (R_e1 R_d)ᵀ (ω₂ − ω₁)` (the rotation-log
-/// and quaternion forms agree to first order, `reproduction-notes.md` point 3).
+/// and quaternion forms of the relative orientation error agree to first order).
 pub fn closed_loop_orientation(
     world: &World,
     e1: LinkId,
@@ -29,7 +29,8 @@ pub fn closed_loop_orientation(
     )
 }
 
-/// (3), differentiated exactly (`reproduction-notes.md` point 2):
+/// (3), differentiated exactly (as printed, its `S(·)` term multiplies the
+/// wrong Jacobian and `t_e1e2` reads `t₁ − t₂`; this is `R₁ᵀ(t₂ − t₁)`'s derivative):
 /// `γ = R₁ᵀ(t₂ − t₁) − t_d` with
 /// `∂γ/∂x = R₁ᵀ(J₂,lin − J₁,lin + S(t₂ − t₁) J₁,ang)`.
 #[derive(Debug, Clone, PartialEq)]

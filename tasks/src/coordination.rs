@@ -1,7 +1,8 @@
 //! The coordination constraint (8): each gripper follows the virtual
 //! chain's end frame, `J_i q̇_i = J_tv χ̇`, in the torso frame.
 //!
-//! Rigid-body consistent (`reproduction-notes.md`, point 1): the frame that
+//! Rigid-body consistent (velocities of one point, not of two frames'
+//! origins on a turning body, which differ by `ω × (p₂ − p₁)`): the frame that
 //! follows the VKC is `F_v` carried by the gripper (the grasp offset taken
 //! when the task is made), so both sides are velocities of the same point.
 //! The VKC's `χ̇` is a known velocity in the second stage and moves to the

@@ -1,5 +1,5 @@
-//! End-effector height (11), as the limit it is meant to be
-//! (`reproduction-notes.md` point 5): `γ_h = z_e ≤ z_max`, the height of a
+//! End-effector height (11), as the limit it is meant to be (the paper
+//! writes it in a squared-distance form): `γ_h = z_e ≤ z_max`, the height of a
 //! frame in a reference frame, with `∂γ_h/∂x` the z row of its Jacobian;
 //! the task is held `≤` its desired value `z_max`.
 

@@ -1,5 +1,6 @@
-//! Base obstacle avoidance (10), as the keep-out it is meant to be
-//! (`reproduction-notes.md` point 4): `γ_o = ‖t_wb − t_wo‖² ≥ r²`, with
+//! Base obstacle avoidance (10), as the keep-out it is meant to be (the
+//! paper differentiates the squared distance and writes `γ_o ≤ γ_do`, which
+//! would pull the base towards the obstacle): `γ_o = ‖t_wb − t_wo‖² ≥ r²`, with
 //! `∂γ_o/∂x = 2(t_wb − t_wo)ᵀ J_wb`: the task is held `≥` its desired
 //! value `r²`.
 

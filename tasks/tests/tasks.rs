@@ -387,7 +387,8 @@ fn manipulability_objectives_have_the_gradient_of_9() {
 
 #[test]
 fn the_vkc_manipulability_depends_on_the_pitch_alone() {
-    // reproduction-notes point 6: for the prismatic-spherical chain, (9) of J_tv is |cos χ_pitch|.
+    // For the prismatic-spherical chain (three prismatic, then ZYX revolute
+    // joints), (9) of J_tv reduces to |cos χ_pitch|.
     let mut w = common::pr2_world(1);
     let o = ManipulabilityObjective::new(
         "vkc",
