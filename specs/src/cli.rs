@@ -64,10 +64,18 @@ impl Outcome {
     }
 }
 
-/// Constraint-based programming of robot motion: stacked QPs over kinematic
-/// trees and virtual kinematic chains.
+/// Constraint-based control of robot motion: a task spec (a RON file) for
+/// any robot with a URDF, solved as stacked QPs every tick.
+///
+/// `qpstack run SPEC` runs the spec's scenario on the simulated robot and
+/// writes the time series, the summary, the figures and a replay page;
+/// `check` finds a spec's mistakes without running it; `compare` runs
+/// several specs (or backends) on one scenario; `bench` times the closed loop
+/// with each QP backend; `kinematics` prints a robot's frames and Jacobians;
+/// `solve-qp` solves one QP given as JSON. The specs' fields are documented
+/// in specs/README.md.
 #[derive(Parser)]
-#[command(name = "qpstack", version, about)]
+#[command(name = "qpstack", version)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -415,3 +415,22 @@ fn run_states_feeds_another_run_s_measured_states_and_gives_its_commands() {
         "{err}"
     );
 }
+
+#[test]
+fn the_help_describes_the_program_to_its_user() {
+    let out = qpstack(&["--help"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.success, "{text}");
+    for words in [
+        "robot motion",
+        "qpstack run SPEC",
+        "specs/README.md",
+        "run ",
+        "check ",
+        "bench ",
+    ] {
+        assert!(text.contains(words), "--help lacks `{words}`:\n{text}");
+    }
+    // Not the crate's description.
+    assert!(!text.contains("the scenario runner and the qpstack command-line program"));
+}
