@@ -132,6 +132,9 @@ fn the_bounds_intersect_velocity_and_acceleration_and_bad_limits_are_refused() {
     let mut s = Stage::new("arm", &w, &[Variables::Joints(group)]).unwrap();
     s.limit_velocities(&w, 1.0);
     assert!(s.limit_accelerations(&[-1.0], 0.01).is_err());
+    // 0 is refused here as a spec refuses it (it would freeze the velocity).
+    assert!(s.limit_accelerations(&[0.0], 0.01).is_err());
+    assert!(s.limit_accelerations(&[f64::INFINITY], 0.01).is_ok());
     assert!(s.limit_accelerations(&[f64::NAN], 0.01).is_err());
     assert!(s.limit_accelerations(&[1.0, 2.0], 0.01).is_err());
     assert!(s.limit_accelerations(&[1.0], 0.0).is_err());

@@ -467,7 +467,7 @@ impl Stage {
     }
 
     /// Hard acceleration limits `max` (one per decision variable, in column
-    /// order; `∞` for none) at control period `period` (s): each tick the
+    /// order; each > 0, `∞` for none) at control period `period` (s): each tick the
     /// bounds are intersected with `q̇⁻ − a Δt ≤ q̇ ≤ q̇⁻ + a Δt` around the
     /// previous command ([`set_previous_command`](Self::set_previous_command)),
     /// and position dampers are made braking-consistent ([`acceleration`]).
@@ -486,10 +486,12 @@ impl Stage {
         if let Some((j, a)) = max
             .iter()
             .enumerate()
-            .find(|(_, a)| a.is_nan() || **a < 0.0)
+            .find(|(_, a)| a.is_nan() || **a <= 0.0)
         {
+            // As a spec's: 0 would freeze the variable's velocity for good
+            // (a locked joint is written as one); ∞ is no limit.
             return Err(fail(format!(
-                "the acceleration limit of variable {j} (in the stage's order) must be a number ≥ 0, got {a}"
+                "the acceleration limit of variable {j} (in the stage's order) must be a number > 0 (∞ for none), got {a}"
             )));
         }
         if !(period.is_finite() && period > 0.0) {
