@@ -2,6 +2,7 @@
 //! and the manipulability measure (9) with its gradient.
 
 use crate::error::KinematicsError;
+use crate::linalg::cholesky_in_place;
 use crate::spatial::{ad, bracket, skew, Pose, Twist};
 use crate::tree::KinematicTree;
 use nalgebra::storage::StorageMut;
@@ -430,30 +431,4 @@ impl Default for ManipulabilityWork {
             w: DMatrix::zeros(0, 0),
         }
     }
-}
-
-/// The Cholesky factor `L` of `m` in its lower triangle (nalgebra's
-/// `Cholesky::new` order; the upper triangle is left as garbage);
-/// `false` when a pivot is not positive.
-fn cholesky_in_place(m: &mut DMatrix<f64>) -> bool {
-    let n = m.nrows();
-    for j in 0..n {
-        for k in 0..j {
-            let factor = -m[(j, k)];
-            for i in j..n {
-                let v = m[(i, k)];
-                m[(i, j)] += factor * v;
-            }
-        }
-        let diag = m[(j, j)];
-        if diag.is_nan() || diag <= 0.0 {
-            return false;
-        }
-        let denom = diag.sqrt();
-        m[(j, j)] = denom;
-        for i in j + 1..n {
-            m[(i, j)] /= denom;
-        }
-    }
-    true
 }

@@ -21,6 +21,7 @@ pub mod constraint;
 pub mod error;
 pub mod fd;
 pub mod jacobian;
+pub mod linalg;
 pub mod numeric;
 pub mod qp;
 pub mod spatial;

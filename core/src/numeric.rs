@@ -29,16 +29,17 @@ pub fn all_finite(values: &[f64]) -> bool {
 /// without a branch per entry; the hot path's test before it looks for the
 /// entry to name.
 pub fn all_within(values: &[f64], limit: f64) -> bool {
-    let outside = |x: &f64| usize::from(x.abs() > limit || x.is_nan());
+    // Counts the entries inside (a NaN is not): all are when the count is the length.
+    let inside = |x: &f64| usize::from(x.abs() <= limit);
     let mut count = [0usize; 4];
     let chunks = values.chunks_exact(4);
     let rest = chunks.remainder();
     for c in chunks {
         for (n, x) in count.iter_mut().zip(c) {
-            *n += outside(x);
+            *n += inside(x);
         }
     }
-    count.iter().sum::<usize>() + rest.iter().map(outside).sum::<usize>() == 0
+    count.iter().sum::<usize>() + rest.iter().map(inside).sum::<usize>() == values.len()
 }
 
 /// The larger of `a` and `b`, NaN if either is: `f64::max` for folding

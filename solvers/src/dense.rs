@@ -48,6 +48,7 @@
 //! `LU` to the last bit.
 
 use nalgebra::{DMatrix, DVector};
+use qpstack_core::linalg::{cholesky_in_place, cholesky_solve};
 use qpstack_core::numeric::nan_max;
 use qpstack_core::{QpProblem, QpSolution, QpSolver, QpStatus, SolveError};
 use std::time::{Duration, Instant};
@@ -946,7 +947,7 @@ impl Dense {
         };
         // x = −(P + δI)⁻¹ linear, the unconstrained minimum.
         run.x.copy_from(linear.unwrap_or(&data.q));
-        chol_solve(system.chol, run.x);
+        cholesky_solve(system.chol, run.x);
         run.x.neg_mut();
         run.active.clear();
         run.multipliers.clear();
@@ -1234,39 +1235,6 @@ fn factor(p: &DMatrix<f64>, chol: &mut DMatrix<f64>) -> Option<f64> {
     cholesky_in_place(chol).then_some(delta)
 }
 
-/// nalgebra's `Cholesky::new`, in place: the lower triangle of `matrix`
-/// becomes the factor `L` (the upper one is left as garbage); `false` when
-/// a pivot is not positive (the matrix is not positive definite).
-fn cholesky_in_place(matrix: &mut DMatrix<f64>) -> bool {
-    let n = matrix.nrows();
-    for j in 0..n {
-        for k in 0..j {
-            let factor = -matrix[(j, k)];
-            let (mut col_j, col_k) = matrix.columns_range_pair_mut(j, k);
-            let mut col_j = col_j.rows_range_mut(j..);
-            let col_k = col_k.rows_range(j..);
-            col_j.axpy(factor, &col_k, 1.0);
-        }
-        let diag = matrix[(j, j)];
-        // Zero, negative or NaN: no square root (nalgebra's `try_sqrt`).
-        if diag.is_nan() || diag <= 0.0 {
-            return false;
-        }
-        let denom = diag.sqrt();
-        matrix[(j, j)] = denom;
-        let mut col = matrix.view_range_mut(j + 1.., j);
-        col /= denom;
-    }
-    true
-}
-
-/// Solves `L Lᵀ y = b` in place for the factor `L` of [`cholesky_in_place`]
-/// (nalgebra's `Cholesky::solve_mut`).
-fn chol_solve(chol: &DMatrix<f64>, b: &mut DVector<f64>) {
-    chol.solve_lower_triangular_unchecked_mut(b);
-    chol.ad_solve_lower_triangular_unchecked_mut(b);
-}
-
 /// The KKT matrix of [`directions`] factored in place, and its solution.
 #[derive(Debug, Clone)]
 struct Kkt {
@@ -1307,7 +1275,7 @@ fn directions(system: &System, active: &[Active], normal: &DVector<f64>, kkt: &m
     kkt.r.clear();
     if active.is_empty() {
         kkt.z.copy_from(normal);
-        chol_solve(system.chol, &mut kkt.z);
+        cholesky_solve(system.chol, &mut kkt.z);
         return true;
     }
     let d = n + k;
