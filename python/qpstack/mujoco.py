@@ -242,6 +242,11 @@ def model(
     root = ET.fromstring(urdf)
     root.insert(0, ET.fromstring(compiler))
     mj = mujoco.MjSpec.from_string(ET.tostring(root, encoding="unicode"))
+    # The URDF's own collision elements take no part in contact (non-colliding,
+    # MuJoCo discards them as visual geoms): the spec's collision bodies, added
+    # below, are the model qpstack keeps its distances on.
+    for g in mj.geoms:
+        g.contype, g.conaffinity = 0, 0
     mj.option.timestep = 1.0 / physics.rate
     mj.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     if not physics.gravity:

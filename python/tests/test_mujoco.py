@@ -163,3 +163,25 @@ def test_the_model_carries_the_urdf_masses_and_the_spec_geometry():
     # Effort limits from the URDF: 150 N·m at the shoulder, 28 at the wrists.
     assert list(m.jnt_actfrcrange[m.joint("shoulder_pan_joint").id]) == [-150, 150]
     assert list(m.jnt_actfrcrange[m.joint("wrist_3_joint").id]) == [-28, 28]
+
+
+def test_a_urdf_s_own_collision_elements_take_no_part_in_contact(tmp_path):
+    # The UR5e with a big collision sphere on its wrist in the URDF: the spec's
+    # capsules are the contact model, the URDF's element is not.
+    urdf = (SPECS.parent / "robots" / "ur5e" / "ur5e.urdf").read_text().replace(
+        '<link name="wrist_3_link">',
+        '<link name="wrist_3_link"><collision><geometry><sphere radius="0.5"/></geometry></collision>',
+    )
+    (tmp_path / "arm.urdf").write_text(urdf)
+    spec = BOX.read_text().replace('model: "ur5e",', f'urdf: "{tmp_path / "arm.urdf"}",')
+    spec = spec.replace("shipped: true,", "shipped: false, bodies: [(link: \"wrist_3_link\", sphere: (radius: 0.05))],")
+    (tmp_path / "box.ron").write_text(spec)
+    sim = qm.model(tmp_path / "box.ron")
+    m = sim.model
+    # Made non-colliding, MuJoCo discards it as a visual geom: only the spec's remain.
+    assert len(sim.robot_geoms) == 1 and len(sim.world_geoms) == 1 and m.ngeom == 2
+    assert m.geom_size[sim.robot_geoms[0]][0] == pytest.approx(0.05)
+    # Without that step the URDF's sphere would be a colliding geom of its own.
+    import mujoco as mj
+    raw = mj.MjModel.from_xml_string(urdf)
+    assert raw.ngeom == 1 and raw.geom_size[0][0] == pytest.approx(0.5) and raw.geom_contype[0] == 1
