@@ -7,7 +7,9 @@
 or, from a shell, ``python -m qpstack.mujoco specs/ur5e_circle.ron --out out/mujoco_circle``.
 
 The spec's robot is loaded into MuJoCo from its URDF (``qpstack.robot_description``:
-masses and inertias from the URDF, the spec's collision bodies as geoms). Each joint
+masses and inertias from the URDF, the spec's collision bodies as geoms: the robot's,
+and the world bodies a collision task keeps it out of; the other world bodies are
+markers, not simulated). Each joint
 gets a servo that tracks qpstack's velocity command the way a real arm's joint servo
 does (:class:`Servo`). MuJoCo steps at its own rate (:class:`Physics`, 2 kHz by default);
 qpstack ticks at the spec's rate on MuJoCo's *measured* joint positions and its command
@@ -51,7 +53,7 @@ except ImportError as e:  # pragma: no cover - exercised only without the extra
         "qpstack.mujoco needs MuJoCo: pip install ./python[mujoco] (or pip install mujoco)"
     ) from e
 
-from . import Controller, ControllerError, SolveError, robot_description, spec_dict
+from . import Controller, ControllerError, QpstackError, SolveError, robot_description, spec_dict
 from . import run as run_spec
 
 SpecLike = Union[str, os.PathLike, Dict[str, Any]]
@@ -143,7 +145,9 @@ class Physics:
 class Model:
     """A spec's robot in MuJoCo: the compiled model, the controller's joints' addresses
     (``qpos`` and ``qvel``) in ``q`` order, the two actuators of each joint (position,
-    velocity; ``None`` where the servo has none) and the geoms of the robot and world."""
+    velocity; ``None`` where the servo has none), the geoms of the robot and of the world
+    bodies a collision task keeps it out of, and the names of the other world bodies
+    (markers such as a part to pick or a place: not simulated, the robot may reach them)."""
 
     model: Any
     joints: List[str]
@@ -153,6 +157,13 @@ class Model:
     velocity_actuators: np.ndarray
     robot_geoms: List[int]
     world_geoms: List[int]
+    markers: List[str]
+
+
+def _controller(spec: SpecLike, as_dict: Dict[str, Any], overrides, tasks) -> Controller:
+    if isinstance(spec, dict):
+        return Controller.from_dict(as_dict, tasks)
+    return Controller.from_spec(spec, overrides, tasks)
 
 
 def _refuse_unsupported(description: Dict[str, Any], spec: Dict[str, Any]) -> None:
@@ -166,7 +177,7 @@ def _refuse_unsupported(description: Dict[str, Any], spec: Dict[str, Any]) -> No
             f"qpstack.mujoco does not simulate locked joints ({', '.join(description['locked'])}): "
             "remove `locked` from the spec's robot"
         )
-    moving = [b["name"] for b in description["world_bodies"] if b["moving"]]
+    moving = [b["name"] for b in description["world_bodies"] if b["moving"] and b["kept_out"]]
     if moving:
         raise ValueError(
             f"qpstack.mujoco simulates fixed world bodies only; {', '.join(moving)} has a `motion`"
@@ -228,6 +239,7 @@ def model(
     physics: Optional[Physics] = None,
     overrides: Optional[Sequence[str]] = None,
     q0: Optional[Sequence[float]] = None,
+    tasks: Optional[Dict[str, Any]] = None,
 ) -> Model:
     """The spec's robot and world in MuJoCo, with the servo of ``physics`` on each joint,
     its gains set at ``q0`` (default: the spec's initial positions)."""
@@ -269,13 +281,16 @@ def model(
         for body in mj.bodies:
             if body.name != "world":
                 body.gravcomp = 1.0
-    robot_geoms, world_geoms = [], []
+    robot_geoms, world_geoms, markers = [], [], []
     for b in description["robot_bodies"]:
         body = mj.body(b["link"])
         g = _add_geom(body, np.asarray(b["pose"]), b["shape"], robot=True)
         g.name = f"robot/{b['link']}/{len(robot_geoms)}"
         robot_geoms.append(g.name)
     for i, b in enumerate(description["world_bodies"]):
+        if not b["kept_out"]:
+            markers.append(b["name"] or f"world body {i + 1}")
+            continue
         g = _add_geom(mj.worldbody, np.asarray(b["pose"]), b["shape"], robot=False)
         g.name = f"world/{b['name'] or i}"
         world_geoms.append(g.name)
@@ -294,9 +309,7 @@ def model(
     # The joint-space inertia at the start, for the gains.
     d = mujoco.MjData(m)
     if q0 is None:
-        q0 = Controller.from_dict(as_dict).initial_positions() if isinstance(spec, dict) else (
-            Controller.from_spec(spec, overrides).initial_positions()
-        )
+        q0 = _controller(spec, as_dict, overrides, tasks).initial_positions()
     d.qpos[qpos] = q0
     mujoco.mj_forward(m, d)
     full = np.zeros((m.nv, m.nv))
@@ -325,6 +338,7 @@ def model(
         velocity_actuators=np.array(vel_ids),
         robot_geoms=[m.geom(n).id for n in robot_geoms],
         world_geoms=[m.geom(n).id for n in world_geoms],
+        markers=markers,
     )
 
 
@@ -356,24 +370,24 @@ def run(
     physics: Optional[Physics] = None,
     overrides: Optional[Sequence[str]] = None,
     solver: Optional[str] = None,
+    tasks: Optional[Dict[str, Any]] = None,
     settle: float = 0.0,
 ) -> Dict[str, Any]:
     """Runs the spec's scenario with the robot in MuJoCo and returns the summary (the
     content of ``summary.json``, with its ``physics`` section). ``out``: the folder of the
     outputs (as ``qpstack run``'s, plus ``tracking.csv``); none: a temporary one, removed.
-    ``settle``: the tracking errors are measured from this time on (s)."""
+    ``tasks``: Python tasks, as ``Controller.from_spec``. ``settle``: the tracking errors
+    are measured from this time on (s)."""
     physics = physics or Physics()
     physics.check()
     if not (math.isfinite(settle) and settle >= 0):
         raise ValueError(f"settle {settle!r}: a time ≥ 0 in seconds")
     as_dict = spec if isinstance(spec, dict) else spec_dict(spec, overrides)
-    controller = (
-        Controller.from_dict(as_dict) if isinstance(spec, dict) else Controller.from_spec(spec, overrides)
-    )
+    controller = _controller(spec, as_dict, overrides, tasks)
     if solver is not None:
         controller.set_backend(solver)
     q = controller.initial_positions()
-    sim = model(spec, physics, overrides, q0=q)
+    sim = model(spec, physics, overrides, q0=q, tasks=tasks)
     m = sim.model
     d = mujoco.MjData(m)
     d.qpos[sim.qpos] = q
@@ -446,7 +460,7 @@ def run(
             for t, q in zip(times, states):
                 w.writerow([repr(t)] + [repr(float(x)) for x in q])
         # The record: the spec run again on the measured states.
-        run_spec(spec, out=str(folder), overrides=overrides, solver=solver, states=str(states_csv))
+        run_spec(spec, out=str(folder), overrides=overrides, solver=solver, tasks=tasks, states=str(states_csv))
         header, series = _read_series(folder / "timeseries.csv")
         replayed = series[:, [header.index(f"qd/{j}") for j in sim.joints]]
         live = np.array(commands)
@@ -458,7 +472,7 @@ def run(
             )
         # The ideal run: the same spec on its kinematic integrator.
         kinematic_dir = scratch / "kinematic"
-        run_spec(spec, out=str(kinematic_dir), overrides=overrides, solver=solver)
+        run_spec(spec, out=str(kinematic_dir), overrides=overrides, solver=solver, tasks=tasks)
         k_header, k_series = _read_series(kinematic_dir / "timeseries.csv")
         tracking = {}
         columns = _tracking_columns(header)
@@ -499,6 +513,7 @@ def run(
                           for k, v in asdict(physics.servo).items()},
                 "steps_per_tick": substeps,
             },
+            "markers": sim.markers,
             "warnings": warnings,
             "failed_ticks": len(failed),
             "first_failure": (f"t = {failed[0][0]:.3f} s: {failed[0][1]}" if failed else None),
@@ -561,7 +576,7 @@ def _main(argv: Optional[Sequence[str]] = None) -> int:
     )
     try:
         summary = run(args.spec, args.out, physics=physics, overrides=args.set, solver=args.solver, settle=args.settle)
-    except (ValueError, RuntimeError, OSError) as e:
+    except (QpstackError, ValueError, RuntimeError, OSError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
     p = summary["physics"]
@@ -581,8 +596,14 @@ def _main(argv: Optional[Sequence[str]] = None) -> int:
         print("  no contact between the robot and the world")
     for name, count in p["warnings"].items():
         print(f"  MUJOCO WARNING {name} ×{count}")
+    if p["markers"]:
+        print(f"  not simulated (no collision task keeps the robot out of them): {', '.join(p['markers'])}")
     print(f"  failed ticks {p['failed_ticks']}; wrote {args.out}")
-    trouble = p["failed_ticks"] or contacts["pairs"] or p["warnings"] or not summary.get("complete", True)
+    # As `qpstack run`: a program that did not finish, or failed, is a failed run too.
+    program = summary.get("program") or {}
+    unfinished = bool(program) and (not program.get("finished") or program.get("failure"))
+    trouble = p["failed_ticks"] or contacts["pairs"] or p["warnings"] or unfinished
+    trouble = trouble or not summary.get("complete", True)
     return 3 if trouble else 0
 
 

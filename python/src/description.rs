@@ -47,7 +47,8 @@ fn body(b: &Body) -> serde_json::Map<String, Value> {
 /// (whether it stands on qpstack's planar base, which the URDF lacks),
 /// `locked` ({joint: value}), `robot_bodies` (each `link`, `pose` in the
 /// link's frame, `shape`) and `world_bodies` (each `name` or None, `moving`,
-/// `pose` in the world at the start, `shape`); a shape is `{"sphere":
+/// `kept_out` (a collision task keeps the robot out of it), `pose` in the
+/// world at the start, `shape`); a shape is `{"sphere":
 /// {"centre", "radius"}}`, `{"capsule": {"a", "b", "radius"}}` or `{"box":
 /// {"half_extents"}}`, in metres. `spec`: a RON file (with `overrides`) or
 /// a dict. Raises SpecError.
@@ -81,10 +82,11 @@ pub fn robot_description<'py>(
     let world_bodies: Vec<Value> = d
         .world_bodies
         .iter()
-        .map(|(name, moving, b)| {
-            let mut m = body(b);
-            m.insert("name".into(), json!(name));
-            m.insert("moving".into(), json!(moving));
+        .map(|w| {
+            let mut m = body(&w.body);
+            m.insert("name".into(), json!(w.name));
+            m.insert("moving".into(), json!(w.moving));
+            m.insert("kept_out".into(), json!(w.kept_out));
             Value::Object(m)
         })
         .collect();

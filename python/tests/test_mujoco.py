@@ -185,3 +185,34 @@ def test_a_urdf_s_own_collision_elements_take_no_part_in_contact(tmp_path):
     import mujoco as mj
     raw = mj.MjModel.from_xml_string(urdf)
     assert raw.ngeom == 1 and raw.geom_size[0][0] == pytest.approx(0.5) and raw.geom_contype[0] == 1
+
+
+def test_a_pick_and_place_program_runs_in_physics_with_its_part_a_marker(tmp_path):
+    # The part and the place are markers (no collision task keeps the arm out of
+    # them: the tool goes to 3 cm of the part); the box is kept out of and simulated.
+    sim = qm.model(SPECS / "ur5e_pick_place.ron")
+    assert sim.markers == ["part", "place"] and len(sim.world_geoms) == 1
+    summary = qm.run(SPECS / "ur5e_pick_place.ron", tmp_path / "pp")
+    assert summary["program"]["finished"] and summary["program"]["final_phase"] == "retreat"
+    assert summary["failed_ticks"] == 0 and summary["physics"]["contacts"]["steps"] == 0
+    assert summary["physics"]["markers"] == ["part", "place"]
+    # The tool follows the phases' moving targets in physics within 1 cm (3.6 mm measured).
+    assert summary["physics"]["tracking"]["tasks"]["arm/tool"]["physics"]["max"] < 1e-2
+
+
+def test_a_python_task_runs_in_the_physics_loop(tmp_path):
+    from pytasks import FrameDistance
+
+    # ur5e_circle with a Python task holding the tool 0.6 m from the shoulder.
+    spec = qpstack.spec_dict(CIRCLE, ["scenario.duration=2"])
+    spec["stages"][0]["tasks"].append({
+        "name": "reach", "kind": {"Custom": {"name": "frame_distance", "params": {"a": "tool0", "b": "shoulder_link"}}},
+        "desired": [0.6], "gain": 2.0, "weight": 1.0,
+    })
+    with pytest.raises(qpstack.SpecError, match="frame_distance"):
+        qm.run(spec, tmp_path / "none")
+    summary = qm.run(spec, tmp_path / "py", tasks={"frame_distance": FrameDistance})
+    assert summary["failed_ticks"] == 0 and summary["physics"]["failed_ticks"] == 0
+    # The Python task is in the physics run's record, evaluated on the measured states.
+    reach = columns(tmp_path / "py" / "timeseries.csv", ["arm/reach/value"])["arm/reach/value"]
+    assert len(reach) == 1000 and np.all(np.isfinite(reach)) and abs(reach[-1] - 0.6) < abs(reach[0] - 0.6)

@@ -6,6 +6,7 @@
 
 use crate::build::{collision_bodies, robot};
 use crate::load::{LoadedSpec, SpecError};
+use crate::spec::TaskKind;
 use qpstack_core::collision::Body;
 use qpstack_core::KinematicTree;
 use qpstack_robots::{PR2_URDF, UR5E_URDF};
@@ -24,9 +25,23 @@ pub struct Description {
     pub locked: Vec<(String, f64)>,
     /// The robot's collision bodies, each on a link.
     pub robot_bodies: Vec<Body>,
-    /// The world's bodies: their names (if any), whether they move on their
-    /// own (a `motion`), and the bodies, posed in the world at the start.
-    pub world_bodies: Vec<(Option<String>, bool, Body)>,
+    /// The world's bodies, posed in the world at the start.
+    pub world_bodies: Vec<WorldBody>,
+}
+
+/// One body fixed in (or moving through) the world.
+#[derive(Debug, Clone)]
+pub struct WorldBody {
+    /// Its name, if it has one.
+    pub name: Option<String>,
+    /// Whether it moves on its own (a `motion`).
+    pub moving: bool,
+    /// Whether a `Collision` task keeps the robot out of it (one without
+    /// `bodies`, or one that names it); the others are markers (a part to
+    /// pick, a place), which the robot may reach.
+    pub kept_out: bool,
+    /// The body.
+    pub body: Body,
 }
 
 /// The spec's robot and world as a physics engine needs them.
@@ -52,13 +67,29 @@ pub fn describe(loaded: &LoadedSpec) -> Result<Description, SpecError> {
             _ => return Err(loaded.error("robot", "the robot has no URDF".into(), None)),
         };
         let (robot_bodies, world) = collision_bodies(loaded, &tree)?;
+        let kept_out = |name: Option<&String>| {
+            let tasks = loaded.spec.stages.iter().flat_map(|s| &s.tasks);
+            tasks.into_iter().any(|t| match &t.kind {
+                TaskKind::Collision { bodies: None, .. } => true,
+                TaskKind::Collision {
+                    bodies: Some(named),
+                    ..
+                } => name.is_some_and(|n| named.contains(n)),
+                _ => false,
+            })
+        };
         let world_bodies = loaded
             .spec
             .collision
             .world
             .iter()
             .zip(world)
-            .map(|(spec, body)| (spec.name.clone(), spec.motion.is_some(), body))
+            .map(|(spec, body)| WorldBody {
+                name: spec.name.clone(),
+                moving: spec.motion.is_some(),
+                kept_out: kept_out(spec.name.as_ref()),
+                body,
+            })
             .collect();
         Ok(Description {
             urdf,

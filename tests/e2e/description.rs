@@ -31,10 +31,11 @@ fn the_ur5e_box_gives_its_urdf_capsules_and_shelf() {
             "wrist_3_link"
         ]
     );
-    let [(name, moving, shelf)] = &d.world_bodies[..] else {
+    let [shelf] = &d.world_bodies[..] else {
         panic!("one world body: {:?}", d.world_bodies.len())
     };
-    assert!(name.is_none() && !moving);
+    assert!(shelf.name.is_none() && !shelf.moving && shelf.kept_out);
+    let shelf = &shelf.body;
     assert_eq!(
         shelf.offset.translation,
         nalgebra::Vector3::new(-0.49, -0.13, 0.25)
@@ -70,4 +71,24 @@ fn a_urdf_robot_gives_its_own_file() {
     let d = describe(&load_spec(&spec, &[]).unwrap()).unwrap();
     assert_eq!(d.urdf, qpstack_robots::UR5E_URDF);
     assert!(!d.mobile_base);
+}
+
+#[test]
+fn only_the_bodies_a_collision_task_keeps_the_robot_out_of_are_kept_out() {
+    // The pick-and-place keeps out of the box, not the part it picks or its place.
+    let loaded = load_spec(&spec_path("ur5e_pick_place"), &[]).unwrap();
+    let d = describe(&loaded).unwrap();
+    let kept: Vec<(Option<&str>, bool)> = d
+        .world_bodies
+        .iter()
+        .map(|w| (w.name.as_deref(), w.kept_out))
+        .collect();
+    assert_eq!(
+        kept,
+        [
+            (Some("box"), true),
+            (Some("part"), false),
+            (Some("place"), false)
+        ]
+    );
 }
