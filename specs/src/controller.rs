@@ -460,6 +460,15 @@ impl Controller {
         Ok(out)
     }
 
+    /// Records that the robot was sent [`stop_command`](Self::stop_command)
+    /// instead of a tick's command (its measured state was stale, say): the
+    /// next tick's acceleration limits count from zero, and the virtual
+    /// chains do not advance over the stop.
+    pub fn stopped(&mut self) {
+        self.commanded = false;
+        self.last = None;
+    }
+
     /// One control tick at `time` (s) with the measured positions `q` and,
     /// where a task uses it, the measured wrench (none: zero), as a fresh
     /// [`Tick`] ([`step_into`](Self::step_into) reuses one instead).

@@ -44,6 +44,8 @@ pub mod registry;
 #[cfg(feature = "cli")]
 pub mod replay;
 pub mod resolve;
+#[cfg(feature = "ros2")]
+pub mod ros2;
 #[cfg(feature = "cli")]
 pub mod runner;
 #[cfg(feature = "cli")]
