@@ -111,7 +111,9 @@ impl JointMap {
 
     /// A note for the log when the joints still missing differ from those
     /// last reported (once per set, not once per tick).
+    /// Nothing is said before the first message.
     pub fn missing_note(&mut self) -> Option<String> {
+        self.stamp?;
         let missing = self.missing();
         if self.reported_missing.as_ref() == Some(&missing) {
             return None;
@@ -463,5 +465,28 @@ mod tests {
         m.wrench.torque.z = 0.0;
         m.header.frame_id = "sensor".into();
         assert!(wrench(&m, "world").is_err());
+    }
+
+    #[test]
+    fn the_reach_bounds_every_configuration_and_is_not_loose() {
+        use qpstack_core::state::KinematicState;
+        use rand::{Rng, SeedableRng};
+        let tree = std::sync::Arc::new(qpstack_robots::by_name("ur5e").unwrap());
+        let tool = tree.link("tool0").unwrap();
+        let bound = reach(&tree, tool).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut farthest: f64 = 0.0;
+        for _ in 0..2000 {
+            let q: Vec<f64> = (0..tree.dof()).map(|_| rng.gen_range(-3.1..3.1)).collect();
+            let state = KinematicState::new(tree.clone(), &q).unwrap();
+            let d = state.relative_pose(tree.root(), tool).translation.norm();
+            assert!(d <= bound, "{d} > {bound} at {q:?}");
+            farthest = farthest.max(d);
+        }
+        // UR publishes 850 mm of reach; the offsets' sum stays within 1.5× of what is reached.
+        assert!(farthest > 0.85 && bound < 1.5 * farthest, "bound {bound}, reached {farthest}");
+        let pr2 = qpstack_robots::by_name("pr2").unwrap();
+        let gripper = pr2.link("l_gripper_tool_frame").unwrap();
+        assert_eq!(reach(&pr2, gripper), None, "a mobile base reaches anywhere");
     }
 }

@@ -19,26 +19,21 @@
 
 pub mod bridge;
 pub mod messages;
+pub mod topics;
 
-use crate::controller::{Controller, TaskHandle, Tick};
+use crate::controller::{Controller, Tick};
 use crate::load::{LoadedSpec, SpecError};
-use crate::spec::{FrameSpec, PartSpec, TaskKind};
 use crate::summary::{Percentiles, TickTimes};
-use bridge::{JointMap, TargetFrame, Watchdog};
-use messages::{
-    DiagnosticArray, DiagnosticStatus, Float64MultiArray, Header, JointState, KeyValue, Named,
-    PoseStamped, StringMessage, Time, WrenchStamped,
-};
+use bridge::{JointMap, Watchdog};
+use messages::{Float64MultiArray, Named, StringMessage};
 use qpstack_core::spatial::{Twist, Wrench};
-use ros2_client::qos::{Durability, History, Reliability, WhenFull};
-use ros2_client::{
-    Context, Name, Node, NodeName, NodeOptions, Publisher, QosProfile, Subscription,
-};
+use ros2_client::{Context, NodeName, NodeOptions, Publisher, Subscription};
 use serde::Serialize;
 use std::io::Write;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant, SystemTime};
 use thiserror::Error;
+use topics::{ros_name, Topics};
 
 /// Where the controller's time comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -126,51 +121,6 @@ pub struct Ros2Report {
     pub state_to_command_us: Option<Percentiles>,
 }
 
-/// QoS of sensor data (ROS 2's `qos_profile_sensor_data`).
-fn sensor_qos() -> QosProfile {
-    QosProfile::subscription_default().history(History::KeepLast { depth: 5 })
-}
-
-/// Reliable, depth 1, and a full send window drops the sample instead of waiting.
-fn reliable_qos() -> QosProfile {
-    QosProfile::subscription_default().reliability(Reliability::Reliable {
-        when_full: WhenFull::Fail,
-    })
-}
-
-/// A valid ROS name from a spec's name: letters, digits and single underscores.
-pub fn ros_name(name: &str) -> String {
-    let mut out = String::new();
-    for c in name.chars() {
-        let c = if c.is_ascii_alphanumeric() { c } else { '_' };
-        if !(c == '_' && out.ends_with('_')) {
-            out.push(c);
-        }
-    }
-    if !out.starts_with(|c: char| c.is_ascii_alphabetic() || c == '_') {
-        out.insert(0, '_');
-    }
-    out
-}
-
-/// A `Track` task's target subscription.
-struct TargetInput {
-    handle: TaskHandle,
-    name: String,
-    frame: TargetFrame,
-    subscription: Subscription<PoseStamped>,
-}
-
-/// The node's topics.
-struct Topics {
-    joint_states: Subscription<JointState>,
-    command: Publisher<Float64MultiArray>,
-    targets: Vec<TargetInput>,
-    wrench: Option<(String, Subscription<WrenchStamped>)>,
-    diagnostics: Publisher<DiagnosticArray>,
-    phase: Option<Publisher<StringMessage>>,
-}
-
 /// One log line per event; the same line within a second is counted, not repeated.
 struct Log<'a> {
     out: &'a mut dyn Write,
@@ -199,218 +149,245 @@ impl Log<'_> {
     }
 }
 
-fn dds<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> Ros2Error + '_ {
-    move |e| Ros2Error::Dds(format!("{what}: {e:?}"))
+/// Why the tick's command is what it is (the node's diagnostic message).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Condition {
+    Waiting,
+    Stale,
+    Failed,
+    Running,
 }
 
-fn name(full: &str) -> Result<Name, Ros2Error> {
-    Name::parse(full)
-        .map_err(|e| Ros2Error::Setting(format!("`{full}` is not a ROS 2 topic name: {e:?}")))
+impl Condition {
+    fn text(self) -> &'static str {
+        match self {
+            Condition::Waiting => "waiting for joint states",
+            Condition::Stale => "joint states stale",
+            Condition::Failed => "failed tick",
+            Condition::Running => "running",
+        }
+    }
 }
 
-/// The target checks of each `Track` task of the spec's stages.
-fn track_tasks(
-    loaded: &LoadedSpec,
-    c: &Controller,
-) -> Result<Vec<(String, TargetFrame)>, Ros2Error> {
-    let tree = c.world().state.tree();
-    let link = |n: &str| {
-        let n = loaded.spec.frames.get(n).map_or(n, String::as_str);
-        tree.link(n).ok()
-    };
-    let root = tree.link_name(tree.root()).to_string();
-    let mut out = Vec::new();
-    for stage in &loaded.spec.stages {
-        for task in &stage.tasks {
-            let TaskKind::Track {
-                frame,
-                part,
-                reference,
-                ..
-            } = &task.kind
-            else {
-                continue;
-            };
-            let frame_reach = match frame {
-                FrameSpec::Link(n) => link(n).and_then(|l| bridge::reach(tree, l)),
-                FrameSpec::VirtualTip(_) | FrameSpec::Carried(_) => None,
-            };
-            let reach = match reference {
-                None => frame_reach,
-                Some(r) => frame_reach
-                    .zip(link(r).and_then(|l| bridge::reach(tree, l)))
-                    .map(|(a, b)| a + b),
-            };
-            out.push((
-                format!("{}/{}", stage.name, task.name),
-                TargetFrame {
-                    frame: reference.clone().unwrap_or_else(|| root.clone()),
-                    reach,
-                    position: *part != PartSpec::Orientation,
+/// The node between ticks.
+struct Running<'a> {
+    loaded: &'a LoadedSpec,
+    controller: Controller,
+    options: &'a Ros2Options,
+    topics: Topics,
+    log: Log<'a>,
+    me: String,
+    order: Vec<usize>,
+    state: JointMap,
+    watchdog: Watchdog,
+    /// The last wrench and the ticks since it came.
+    wrench: Option<(Wrench, u32)>,
+    tick: Tick,
+    command: Float64MultiArray,
+    latency: TickTimes,
+    state_age: TickTimes,
+    report: Ros2Report,
+    condition: Condition,
+    phase_sent: Option<String>,
+    start: Instant,
+    first_stamp: Option<f64>,
+    last_stamp: Option<f64>,
+}
+
+impl Running<'_> {
+    /// Takes the joint states that arrived, without waiting: whether one
+    /// was taken, and when the last arrived.
+    fn take_joint_states(&mut self) -> (bool, Option<SystemTime>) {
+        let (mut fresh, mut arrived) = (false, None);
+        loop {
+            match self.topics.joint_states.take() {
+                Ok(Some((msg, info))) => match self.state.take(&msg) {
+                    Ok(note) => {
+                        fresh = true;
+                        arrived = info.received_timestamp().and_then(|t| {
+                            let ns = u64::try_from(t.to_nanos()).ok()?;
+                            Some(SystemTime::UNIX_EPOCH + Duration::from_nanos(ns))
+                        });
+                        if let Some(note) = note {
+                            self.log.line(&note);
+                        }
+                    }
+                    Err(why) => self.refuse(&why),
                 },
-            ));
+                Ok(None) => return (fresh, arrived),
+                Err(e) => self.refuse(&format!("joint state refused: {e:?}")),
+            }
         }
     }
-    Ok(out)
-}
 
-fn topics(
-    node: &mut Node,
-    loaded: &LoadedSpec,
-    c: &Controller,
-    options: &Ros2Options,
-    me: &str,
-) -> Result<Topics, Ros2Error> {
-    let topic = |node: &mut Node, n: &str, ty, qos: &QosProfile| {
-        node.create_topic(&name(n)?, ty, qos).map_err(dds(n))
-    };
-    let qos = sensor_qos();
-    let t = topic(node, &options.joint_states, JointState::type_name(), &qos)?;
-    let joint_states = node
-        .create_subscription(&t, Some(qos))
-        .map_err(dds("joint states"))?;
-    let qos = reliable_qos();
-    let t = topic(
-        node,
-        &options.command_topic,
-        Float64MultiArray::type_name(),
-        &qos,
-    )?;
-    let command = node
-        .create_publisher(&t, Some(qos.clone()))
-        .map_err(dds("command"))?;
-    let mut targets = Vec::new();
-    for (task, frame) in track_tasks(loaded, c)? {
-        let handle = c
-            .target(&task)
-            .map_err(|e| Ros2Error::Setting(e.to_string()))?;
-        let (stage, t) = task.split_once('/').unwrap_or(("", &task));
-        let n = format!("/{me}/{}/{}/target", ros_name(stage), ros_name(t));
-        let tp = topic(node, &n, PoseStamped::type_name(), &qos)?;
-        let subscription = node
-            .create_subscription(&tp, Some(qos.clone()))
-            .map_err(dds(&n))?;
-        targets.push(TargetInput {
-            handle,
-            name: task,
-            frame,
-            subscription,
-        });
-    }
-    let uses_wrench = loaded
-        .spec
-        .stages
-        .iter()
-        .flat_map(|s| &s.tasks)
-        .any(|t| matches!(t.kind, TaskKind::Admittance { .. }));
-    let wrench = if uses_wrench {
-        let n = format!("/{me}/wrench");
-        let t = topic(node, &n, WrenchStamped::type_name(), &sensor_qos())?;
-        let tree = c.world().state.tree();
-        let root = tree.link_name(tree.root()).to_string();
-        Some((
-            root,
-            node.create_subscription(&t, Some(sensor_qos()))
-                .map_err(dds(&n))?,
-        ))
-    } else {
-        None
-    };
-    let t = topic(node, "/diagnostics", DiagnosticArray::type_name(), &qos)?;
-    let diagnostics = node
-        .create_publisher(&t, Some(qos.clone()))
-        .map_err(dds("diagnostics"))?;
-    let phase = match c.program() {
-        Some(_) => {
-            let latched = qos.durability(Durability::TransientLocal);
-            let n = format!("/{me}/phase");
-            let t = topic(node, &n, StringMessage::type_name(), &latched)?;
-            Some(node.create_publisher(&t, Some(latched)).map_err(dds(&n))?)
+    /// Applies the targets and the wrench that arrived, each checked first.
+    fn take_inputs(&mut self) {
+        for i in 0..self.topics.targets.len() {
+            while let Some(msg) = take(
+                &self.topics.targets[i].subscription,
+                &mut self.report,
+                &mut self.log,
+            ) {
+                let input = &self.topics.targets[i];
+                let set = bridge::target_pose(&msg, &input.frame).and_then(|pose| {
+                    self.controller
+                        .set_target(input.handle, &pose, &Twist::zeros())
+                        .map_err(|e| e.to_string())
+                });
+                let name = input.name.clone();
+                match set {
+                    Ok(()) => self.log.line(&format!("target of {name} set")),
+                    Err(why) => self.refuse(&format!("target of {name} refused: {why}")),
+                }
+            }
         }
-        None => None,
-    };
-    Ok(Topics {
-        joint_states,
-        command,
-        targets,
-        wrench,
-        diagnostics,
-        phase,
-    })
-}
+        if let Some((frame, subscription)) = &self.topics.wrench {
+            while let Some(msg) = take(subscription, &mut self.report, &mut self.log) {
+                match bridge::wrench(&msg, frame) {
+                    Ok(h) => self.wrench = Some((h, 0)),
+                    Err(why) => {
+                        self.report.refused_messages += 1;
+                        self.log.line(&format!("wrench refused: {why}"));
+                    }
+                }
+            }
+        }
+    }
 
-/// One status per stage (its solve, each task's residual) and one for the node.
-fn diagnostics(
-    me: &str,
-    spec: &str,
-    tick: Option<&Tick>,
-    state: &str,
-    report: &Ros2Report,
-) -> DiagnosticArray {
-    let mut status = vec![DiagnosticStatus {
-        level: match state {
-            "running" => DiagnosticStatus::OK,
-            "failed tick" => DiagnosticStatus::ERROR,
-            _ => DiagnosticStatus::STALE,
-        },
-        name: format!("{me}: node"),
-        message: state.to_string(),
-        hardware_id: spec.to_string(),
-        values: [
-            ("ticks", report.ticks),
-            ("stop commands", report.stop_commands),
-            ("failed ticks", report.failed_ticks),
-            ("refused messages", report.refused_messages),
-        ]
-        .iter()
-        .map(|(k, v)| KeyValue {
-            key: k.to_string(),
-            value: v.to_string(),
-        })
-        .collect(),
-    }];
-    for stage in tick.map(|t| t.stack.stages.as_slice()).unwrap_or_default() {
-        status.push(DiagnosticStatus {
-            level: if stage.degraded.is_some() {
-                DiagnosticStatus::WARN
+    fn refuse(&mut self, why: &str) {
+        self.report.refused_messages += 1;
+        self.log.line(why);
+    }
+
+    /// The wrench for this tick: the last one while it is fresh, else none (zero).
+    fn tick_wrench(&mut self) -> Option<Wrench> {
+        match &mut self.wrench {
+            Some((h, age)) if *age < self.options.stale_ticks => {
+                *age += 1;
+                Some(*h)
+            }
+            _ => None,
+        }
+    }
+
+    /// One tick begun at `began`; `false` when simulated time has not
+    /// advanced (nothing is sent: the robot holds the last command).
+    fn tick(&mut self, began: Instant) -> bool {
+        self.report.ticks += 1;
+        let (mut fresh, arrived) = self.take_joint_states();
+        self.take_inputs();
+        if let Some(note) = self.state.missing_note() {
+            self.log.line(&note);
+        }
+        let stamp = self.state.stamp();
+        let time = match self.options.clock {
+            Clock::Wall => began.duration_since(self.start).as_secs_f64(),
+            Clock::Stamps => {
+                // Only a later stamp is a new state in simulated time.
+                fresh &= stamp.is_some_and(|s| self.last_stamp.is_none_or(|l| s > l));
+                stamp.map_or(0.0, |s| s - *self.first_stamp.get_or_insert(s))
+            }
+        };
+        let usable = self.watchdog.tick(fresh) && self.state.complete();
+        let h = self.tick_wrench();
+        let solved = if usable && (fresh || self.options.clock == Clock::Wall) {
+            self.last_stamp = stamp;
+            self.solve(time, h.as_ref())
+        } else if usable {
+            return false;
+        } else {
+            if self.condition == Condition::Running {
+                self.log.line(&format!(
+                    "no joint state for {} ticks: the stop command until one arrives",
+                    self.options.stale_ticks
+                ));
+            }
+            self.condition = if self.state.complete() {
+                Condition::Stale
             } else {
-                DiagnosticStatus::OK
-            },
-            name: format!("{me}: {}", stage.name),
-            message: stage.degraded.clone().unwrap_or_else(|| "solved".into()),
-            hardware_id: spec.to_string(),
-            values: stage
-                .tasks
-                .iter()
-                .map(|t| KeyValue {
-                    key: format!("{} residual", t.name),
-                    value: format!("{:e}", t.residual),
-                })
-                .collect(),
-        });
+                Condition::Waiting
+            };
+            false
+        };
+        if !solved {
+            self.command.data.fill(0.0);
+            self.controller.stopped();
+        }
+        publish(&self.topics.command, self.command.clone(), &mut self.log);
+        if solved {
+            self.report.commands += 1;
+            self.latency.push(began.elapsed());
+            if let Some(at) = arrived {
+                self.state_age
+                    .push(SystemTime::now().duration_since(at).unwrap_or_default());
+            }
+        } else {
+            self.report.stop_commands += 1;
+        }
+        true
     }
-    DiagnosticArray {
-        header: Header {
-            stamp: Time::now(),
-            frame_id: String::new(),
-        },
-        status,
+
+    /// Solves the stack into the command; `false` (and a log line) on a failed tick.
+    fn solve(&mut self, time: f64, wrench: Option<&Wrench>) -> bool {
+        let positions = self.state.positions();
+        match self
+            .controller
+            .step_into(positions, time, wrench, &mut self.tick)
+        {
+            Ok(()) => {
+                let v = self.tick.joint_command();
+                for (out, &i) in self.command.data.iter_mut().zip(&self.order) {
+                    *out = v[i];
+                }
+                self.condition = Condition::Running;
+                true
+            }
+            Err(e) => {
+                self.report.failed_ticks += 1;
+                self.log.line(&format!("tick failed, stop command: {e}"));
+                self.condition = Condition::Failed;
+                false
+            }
+        }
+    }
+
+    /// The diagnostics (when due) and the phase (when it changed).
+    fn publish_status(&mut self, every: u64) {
+        if self.report.ticks.is_multiple_of(every) {
+            let running = self.condition == Condition::Running;
+            let level = match self.condition {
+                Condition::Running => messages::DiagnosticStatus::OK,
+                Condition::Failed => messages::DiagnosticStatus::ERROR,
+                Condition::Waiting | Condition::Stale => messages::DiagnosticStatus::STALE,
+            };
+            let d = topics::diagnostics(
+                &self.me,
+                &self.loaded.spec.name,
+                running.then_some(&self.tick),
+                (level, self.condition.text()),
+                &self.report,
+            );
+            publish(&self.topics.diagnostics, d, &mut self.log);
+        }
+        if let (Some(p), Some(phase)) = (&self.topics.phase, self.controller.phase()) {
+            if self.phase_sent.as_deref() != Some(phase) {
+                self.phase_sent = Some(phase.to_string());
+                let data = phase.to_string();
+                self.log.line(&format!("phase {data}"));
+                publish(p, StringMessage { data }, &mut self.log);
+            }
+        }
     }
 }
 
 /// Runs the node until `stop` is set; log lines go to `log`.
-pub fn run(
-    loaded: &LoadedSpec,
-    mut controller: Controller,
-    options: &Ros2Options,
+pub fn run<'a>(
+    loaded: &'a LoadedSpec,
+    controller: Controller,
+    options: &'a Ros2Options,
     stop: &AtomicBool,
-    log: &mut dyn Write,
+    log: &'a mut dyn Write,
 ) -> Result<Ros2Report, Ros2Error> {
-    let mut log = Log {
-        out: log,
-        last: None,
-        repeated: 0,
-    };
     let me = ros_name(options.node_name.as_deref().unwrap_or(&loaded.spec.name));
     let world = controller.world();
     let joints: Vec<String> = world
@@ -424,13 +401,18 @@ pub fn run(
     let context = Context::with_options(
         ros2_client::context::ContextOptions::new().domain_id(options.domain_id),
     )
-    .map_err(dds("context"))?;
+    .map_err(topics::dds("context"))?;
     let node_name = NodeName::new("/", &me)
         .map_err(|e| Ros2Error::Setting(format!("node name `{me}`: {e:?}")))?;
     let mut node = context
         .new_node(node_name, NodeOptions::new())
-        .map_err(dds("node"))?;
-    let topics = topics(&mut node, loaded, &controller, options, &me)?;
+        .map_err(topics::dds("node"))?;
+    let topics = topics::topics(&mut node, loaded, &controller, options, &me)?;
+    let mut log = Log {
+        out: log,
+        last: None,
+        repeated: 0,
+    };
     log.line(&format!(
         "node /{me} on domain {} at {rate} Hz: joint states on {}, commands on {} ({})",
         options.domain_id,
@@ -442,34 +424,43 @@ pub fn run(
             .collect::<Vec<_>>()
             .join(", ")
     ));
-    let mut report = Ros2Report {
-        node: me.clone(),
-        ticks: 0,
-        commands: 0,
-        stop_commands: 0,
-        failed_ticks: 0,
-        refused_messages: 0,
-        overruns: 0,
-        latency_us: None,
-        state_to_command_us: None,
+    let mut running = Running {
+        loaded,
+        controller,
+        options,
+        topics,
+        log,
+        me: me.clone(),
+        order,
+        state: JointMap::new(joints.clone()),
+        watchdog: Watchdog::new(options.stale_ticks),
+        wrench: None,
+        tick: Tick::default(),
+        command: Float64MultiArray {
+            data: vec![0.0; joints.len()],
+            ..Default::default()
+        },
+        latency: TickTimes::new(),
+        state_age: TickTimes::new(),
+        report: Ros2Report {
+            node: me,
+            ticks: 0,
+            commands: 0,
+            stop_commands: 0,
+            failed_ticks: 0,
+            refused_messages: 0,
+            overruns: 0,
+            latency_us: None,
+            state_to_command_us: None,
+        },
+        condition: Condition::Waiting,
+        phase_sent: None,
+        start: Instant::now(),
+        first_stamp: None,
+        last_stamp: None,
     };
-    let mut state = JointMap::new(joints.clone());
-    let mut watchdog = Watchdog::new(options.stale_ticks);
-    let mut wrench: Option<(Wrench, u32)> = None;
-    let mut tick = Tick::default();
-    let mut command = Float64MultiArray {
-        data: vec![0.0; joints.len()],
-        ..Default::default()
-    };
-    let mut latency = TickTimes::new();
-    let mut state_age = TickTimes::new();
-    let diagnostics_every = ((rate / options.diagnostics_rate.max(1e-3)).round() as u64).max(1);
-    let mut phase_sent: Option<String> = None;
-    let mut last_stamp: Option<f64> = None;
-    let mut first_stamp: Option<f64> = None;
-    let start = Instant::now();
-    let mut next = start;
-    let mut condition = "waiting for joint states";
+    let every = ((rate / options.diagnostics_rate).round() as u64).max(1);
+    let mut next = running.start;
     while !stop.load(Ordering::SeqCst) {
         let now = Instant::now();
         if next > now {
@@ -478,175 +469,29 @@ pub fn run(
         let began = Instant::now();
         next += period;
         if began > next {
-            report.overruns += 1;
+            // More than a period late: start again from now, without a burst of catch-up ticks.
+            running.report.overruns += 1;
             next = began + period;
         }
-        report.ticks += 1;
-        // The newest joint state, taken without waiting.
-        let mut fresh = false;
-        let mut arrived: Option<SystemTime> = None;
-        loop {
-            match topics.joint_states.take() {
-                Ok(Some((msg, info))) => match state.take(&msg) {
-                    Ok(note) => {
-                        fresh = true;
-                        arrived = info.received_timestamp().and_then(|t| {
-                            let ns = u64::try_from(t.to_nanos()).ok()?;
-                            Some(SystemTime::UNIX_EPOCH + Duration::from_nanos(ns))
-                        });
-                        if let Some(note) = note {
-                            log.line(&note);
-                        }
-                    }
-                    Err(why) => {
-                        report.refused_messages += 1;
-                        log.line(&why);
-                    }
-                },
-                Ok(None) => break,
-                Err(e) => {
-                    report.refused_messages += 1;
-                    log.line(&format!("joint state refused: {e:?}"));
-                }
-            }
-        }
-        for input in &topics.targets {
-            while let Some(msg) = take(&input.subscription, &mut report, &mut log) {
-                let set = bridge::target_pose(&msg, &input.frame).and_then(|pose| {
-                    controller
-                        .set_target(input.handle, &pose, &Twist::zeros())
-                        .map_err(|e| e.to_string())
-                });
-                match set {
-                    Ok(()) => log.line(&format!("target of {} set", input.name)),
-                    Err(why) => {
-                        report.refused_messages += 1;
-                        log.line(&format!("target of {} refused: {why}", input.name));
-                    }
-                }
-            }
-        }
-        if let Some((frame, subscription)) = &topics.wrench {
-            while let Some(msg) = take(subscription, &mut report, &mut log) {
-                match bridge::wrench(&msg, frame) {
-                    Ok(h) => wrench = Some((h, 0)),
-                    Err(why) => {
-                        report.refused_messages += 1;
-                        log.line(&format!("wrench refused: {why}"));
-                    }
-                }
-            }
-        }
-        if let Some(note) = state.missing_note() {
-            log.line(&note);
-        }
-        if options.clock == Clock::Stamps && fresh {
-            // Only a later stamp is a new state in simulated time.
-            fresh = state
-                .stamp()
-                .is_some_and(|s| last_stamp.is_none_or(|l| s > l));
-        }
-        let usable = watchdog.tick(fresh) && state.complete();
-        // A wrench counts while it is as fresh as a usable state.
-        let h = match &mut wrench {
-            Some((h, age)) if *age < options.stale_ticks => {
-                *age += 1;
-                Some(*h)
-            }
-            _ => None,
-        };
-        let time = match options.clock {
-            Clock::Wall => Some(began.duration_since(start).as_secs_f64()),
-            Clock::Stamps => state.stamp().map(|s| s - *first_stamp.get_or_insert(s)),
-        };
-        let stamps_ok = options.clock == Clock::Wall || fresh;
-        let mut solved = false;
-        if usable && stamps_ok {
-            last_stamp = state.stamp();
-            match controller.step_into(
-                state.positions(),
-                time.unwrap_or(0.0),
-                h.as_ref(),
-                &mut tick,
-            ) {
-                Ok(()) => {
-                    let v = tick.joint_command();
-                    for (out, &i) in command.data.iter_mut().zip(&order) {
-                        *out = v[i];
-                    }
-                    solved = true;
-                    condition = "running";
-                }
-                Err(e) => {
-                    report.failed_ticks += 1;
-                    log.line(&format!("tick failed, stop command: {e}"));
-                    condition = "failed tick";
-                }
-            }
-        } else if !usable {
-            if condition == "running" {
-                log.line(&format!(
-                    "no joint state for {} ticks: the stop command until one arrives",
-                    options.stale_ticks
-                ));
-            }
-            condition = if state.complete() {
-                "joint states stale"
-            } else {
-                "waiting for joint states"
-            };
-        } else {
-            // Simulated time has not advanced: the robot holds the last command.
-            continue;
-        }
-        if !solved {
-            command.data.fill(0.0);
-            controller.stopped();
-        }
-        publish(&topics.command, command.clone(), &mut log);
-        if solved {
-            report.commands += 1;
-            latency.push(began.elapsed());
-            if let Some(at) = arrived {
-                state_age.push(SystemTime::now().duration_since(at).unwrap_or_default());
-            }
-        } else {
-            report.stop_commands += 1;
-        }
-        if report.ticks % diagnostics_every == 0 {
-            let d = diagnostics(
-                &me,
-                &loaded.spec.name,
-                solved.then_some(&tick),
-                condition,
-                &report,
-            );
-            publish(&topics.diagnostics, d, &mut log);
-        }
-        if let (Some(p), Some(phase)) = (&topics.phase, controller.phase()) {
-            if phase_sent.as_deref() != Some(phase) {
-                phase_sent = Some(phase.to_string());
-                publish(
-                    p,
-                    StringMessage {
-                        data: phase.to_string(),
-                    },
-                    &mut log,
-                );
-                log.line(&format!("phase {phase}"));
-            }
+        if running.tick(began) {
+            running.publish_status(every);
         }
     }
     // Ctrl-C: the stop command, twice a tick apart in case one is lost.
     for _ in 0..2 {
-        command.data.fill(0.0);
-        publish(&topics.command, command.clone(), &mut log);
-        report.stop_commands += 1;
+        running.command.data.fill(0.0);
+        publish(
+            &running.topics.command,
+            running.command.clone(),
+            &mut running.log,
+        );
+        running.report.stop_commands += 1;
         std::thread::sleep(period.max(Duration::from_millis(20)));
     }
-    report.latency_us = latency.percentiles();
-    report.state_to_command_us = state_age.percentiles();
-    log.line(&format!(
+    let mut report = running.report;
+    report.latency_us = running.latency.percentiles();
+    report.state_to_command_us = running.state_age.percentiles();
+    running.log.line(&format!(
         "stopped after {} ticks: {} commands, {} stop commands, {} failed ticks, {} messages refused",
         report.ticks, report.commands, report.stop_commands, report.failed_ticks, report.refused_messages
     ));
