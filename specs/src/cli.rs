@@ -72,7 +72,8 @@ impl Outcome {
 /// `check` finds a spec's mistakes without running it; `compare` runs
 /// several specs (or backends) on one scenario; `bench` times the closed loop
 /// with each QP backend; `kinematics` prints a robot's frames and Jacobians;
-/// `solve-qp` solves one QP given as JSON. The specs' fields are documented
+/// `solve-qp` solves one QP given as JSON; `ros2` (built with the `ros2`
+/// feature) drives a robot as a ROS 2 node. The specs' fields are documented
 /// in specs/README.md.
 #[derive(Parser)]
 #[command(name = "qpstack", version)]

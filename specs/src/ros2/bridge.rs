@@ -484,7 +484,10 @@ mod tests {
             farthest = farthest.max(d);
         }
         // UR publishes 850 mm of reach; the offsets' sum stays within 1.5× of what is reached.
-        assert!(farthest > 0.85 && bound < 1.5 * farthest, "bound {bound}, reached {farthest}");
+        assert!(
+            farthest > 0.85 && bound < 1.5 * farthest,
+            "bound {bound}, reached {farthest}"
+        );
         let pr2 = qpstack_robots::by_name("pr2").unwrap();
         let gripper = pr2.link("l_gripper_tool_frame").unwrap();
         assert_eq!(reach(&pr2, gripper), None, "a mobile base reaches anywhere");
