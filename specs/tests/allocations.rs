@@ -142,7 +142,7 @@ fn the_motion_meter_allocates_nothing_per_tick() {
     assert_eq!(meter.finish().unwrap().reversals, 7 * 99);
 }
 
-/// README's "memory stays flat however long the run": the peak heap of a
+/// docs/commands.md's "memory stays flat however long the run": the peak heap of a
 /// run (its recorder keeps at most `Timeseries::KEEP` rows, its tick times
 /// a fixed-size histogram) does not grow from 2·10⁴ to 2·10⁵ ticks.
 #[test]

@@ -1,4 +1,4 @@
-//! The binary's Ctrl-C (README, "Outputs"): SIGINT stops `qpstack run` at
+//! The binary's Ctrl-C (docs/commands.md): SIGINT stops `qpstack run` at
 //! the end of a tick, writes what ran with `"complete": false` and exits
 //! 130.
 #![cfg(unix)]

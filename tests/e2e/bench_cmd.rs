@@ -40,7 +40,7 @@ fn bench_reports_every_backend_in_the_contract_format() {
             "{name} reaches the dense optimum"
         );
         assert!(b["max_violation"].as_f64().unwrap() < 1e-7, "{name}");
-        // README: over 300 ticks, every level's answer and the command sent
+        // docs/commands.md: over 300 ticks, every level's answer and the command sent
         // (after every level) agree with dense's on the same states to 1e-11.
         let dq = b["max_abs_dq"].as_f64().unwrap();
         assert!(dq < 1e-11, "{name}: level answers {dq:e} from dense's");

@@ -102,7 +102,7 @@ fn every_shipped_spec_commands_smooth_motion_on_every_built_backend() {
                 unsmooth(&format!("{name} (dense)"), &loaded, &out)
             } else {
                 let out = run_with(&loaded, backend);
-                // README: OSQP degrades no tick of pr2_vkc, pr2_constraints
+                // docs/commands.md: OSQP degrades no tick of pr2_vkc, pr2_constraints
                 // and pr2_master_slave, at most 5 % of the sequential
                 // master-slave's, the naive method's and pr2_arms_squeeze's
                 // (74 and 118 of 4000, 3 of 1600 measured); Clarabel none.
