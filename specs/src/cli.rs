@@ -185,29 +185,8 @@ enum Command {
     Ros2 {
         /// The RON spec.
         spec: PathBuf,
-        /// The node's name (default: the spec's name).
-        #[arg(long)]
-        node_name: Option<String>,
-        /// The joint states' topic (sensor_msgs/JointState, best effort).
-        #[arg(long, default_value = "/joint_states")]
-        joint_states: String,
-        /// The command's topic (std_msgs/Float64MultiArray, reliable).
-        #[arg(long, default_value = "/forward_velocity_controller/commands")]
-        command_topic: String,
-        /// The command's joint order, comma-separated: every joint the spec
-        /// drives, once (default: the spec's order; give the controller's
-        /// `joints` parameter).
-        #[arg(long, value_delimiter = ',')]
-        command_joints: Option<Vec<String>>,
-        /// The controller's time: `wall` or `stamps`.
-        #[arg(long, default_value = "wall", value_parser = clock)]
-        clock: crate::ros2::Clock,
-        /// Joint states (and a wrench) this many ticks old give the stop command.
-        #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..))]
-        stale_ticks: u32,
-        /// Diagnostics per second.
-        #[arg(long, default_value_t = 10.0, value_parser = rate)]
-        diagnostics_rate: f64,
+        #[command(flatten)]
+        node: crate::ros2::Ros2Options,
         /// Write what the node did (ticks, stop commands, refusals, latency percentiles) here as JSON when it stops.
         #[arg(long)]
         report: Option<PathBuf>,
@@ -242,25 +221,6 @@ fn seconds(text: &str) -> Result<std::time::Duration, String> {
     std::time::Duration::try_from_secs_f64(s)
         .map(|d| d.max(std::time::Duration::from_nanos(1)))
         .map_err(|_| format!("a time limit of {text} s is longer than a duration can be"))
-}
-
-/// `wall` or `stamps`.
-#[cfg(feature = "ros2")]
-fn clock(text: &str) -> Result<crate::ros2::Clock, String> {
-    match text {
-        "wall" => Ok(crate::ros2::Clock::Wall),
-        "stamps" => Ok(crate::ros2::Clock::Stamps),
-        _ => Err(format!("the clock is `wall` or `stamps`, not `{text}`")),
-    }
-}
-
-/// A positive, finite rate (Hz).
-#[cfg(feature = "ros2")]
-fn rate(text: &str) -> Result<f64, String> {
-    match text.parse::<f64>() {
-        Ok(r) if r.is_finite() && r > 0.0 => Ok(r),
-        _ => Err(format!("a rate is a finite number of Hz > 0, got {text}")),
-    }
 }
 
 /// A backend named on the command line, built into this program.
@@ -405,38 +365,21 @@ fn dispatch(command: Command, out: &mut dyn Write, registry: &Registry) -> Resul
         #[cfg(feature = "ros2")]
         Command::Ros2 {
             spec,
-            node_name,
-            joint_states,
-            command_topic,
-            command_joints,
-            clock,
-            stale_ticks,
-            diagnostics_rate,
+            mut node,
             report,
             set,
         } => {
             let loaded = load_spec(&spec, &set).map_err(|e| e.to_string())?;
             let controller = Controller::from_spec(&loaded, registry).map_err(|e| e.to_string())?;
-            let domain_id = match std::env::var("ROS_DOMAIN_ID") {
+            node.domain_id = match std::env::var("ROS_DOMAIN_ID") {
                 Ok(d) if !d.is_empty() => d
                     .parse()
                     .map_err(|_| format!("ROS_DOMAIN_ID is a number from 0 to 232, not `{d}`"))?,
                 _ => 0,
             };
-            let options = crate::ros2::Ros2Options {
-                node_name,
-                domain_id,
-                joint_states,
-                command_topic,
-                command_joints,
-                clock,
-                stale_ticks,
-                diagnostics_rate,
-            };
             stop_on_ctrl_c();
-            let done =
-                crate::ros2::run(&loaded, controller, &options, &STOP, &mut std::io::stderr())
-                    .map_err(|e| e.to_string())?;
+            let done = crate::ros2::run(&loaded, controller, &node, &STOP, &mut std::io::stderr())
+                .map_err(|e| e.to_string())?;
             if let Some(path) = report {
                 let text = serde_json::to_string_pretty(&done).map_err(|e| e.to_string())?;
                 std::fs::write(&path, text + "\n")

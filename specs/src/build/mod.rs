@@ -1,4 +1,4 @@
-//! From a [`Spec`] to the objects of core and tasks: the robot, its world
+//! From a [`Spec`](crate::spec::Spec) to the objects of core and tasks: the robot, its world
 //! with virtual chains, and the stages. Every name is resolved by
 //! [`crate::resolve`], and a mistake points at the spec's text; each
 //! library task states its own relation and desired value and checks its
@@ -18,6 +18,7 @@ use qpstack_core::{
 use qpstack_tasks::trajectory::Trajectory;
 use std::sync::Arc;
 
+mod collision;
 mod objective;
 mod robot;
 mod stage;

@@ -1,9 +1,10 @@
 //! A stage from its spec: variables, tasks as constraints with their rule,
 //! objectives, damping, velocity and acceleration limits.
 
+use super::collision::damper;
 use super::objective::objective;
 use super::positive;
-use super::task::{damper, task};
+use super::task::task;
 use crate::load::{LoadedSpec, SpecError};
 use crate::registry::Registry;
 use crate::resolve::Resolver;

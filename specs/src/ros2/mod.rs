@@ -36,7 +36,7 @@ use thiserror::Error;
 use topics::{ros_name, Topics};
 
 /// Where the controller's time comes from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum Clock {
     /// Seconds since the first tick on this machine's monotonic clock.
     #[default]
@@ -46,39 +46,42 @@ pub enum Clock {
     Stamps,
 }
 
-/// The node's settings (the `qpstack ros2` flags).
-#[derive(Debug, Clone)]
+/// The node's settings: the `qpstack ros2` flags, and the DDS domain.
+#[derive(Debug, Clone, clap::Args)]
 pub struct Ros2Options {
-    /// The node's name (default: the spec's, made a valid ROS name).
+    /// The node's name (default: the spec's name).
+    #[arg(long)]
     pub node_name: Option<String>,
-    /// The DDS domain (`ROS_DOMAIN_ID`).
+    /// The DDS domain, from ROS_DOMAIN_ID (default 0).
+    #[arg(skip)]
     pub domain_id: u16,
-    /// The joint states' topic.
+    /// The joint states' topic (sensor_msgs/JointState, best effort).
+    #[arg(long, default_value = "/joint_states")]
     pub joint_states: String,
-    /// The command's topic.
+    /// The command's topic (std_msgs/Float64MultiArray, reliable).
+    #[arg(long, default_value = "/forward_velocity_controller/commands")]
     pub command_topic: String,
-    /// The command's joint order (default: the spec's).
+    /// The command's joint order, comma-separated: every joint the spec
+    /// drives, once (default: the spec's order; give the controller's
+    /// `joints` parameter).
+    #[arg(long, value_delimiter = ',')]
     pub command_joints: Option<Vec<String>>,
     /// The controller's time.
+    #[arg(long, value_enum, default_value_t = Clock::Wall)]
     pub clock: Clock,
-    /// Joint states this many ticks old (or a wrench) give the stop command.
+    /// Joint states (and a wrench) this many ticks old give the stop command.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..))]
     pub stale_ticks: u32,
     /// Diagnostics per second.
+    #[arg(long, default_value_t = 10.0, value_parser = rate)]
     pub diagnostics_rate: f64,
 }
 
-impl Default for Ros2Options {
-    fn default() -> Self {
-        Self {
-            node_name: None,
-            domain_id: 0,
-            joint_states: "/joint_states".into(),
-            command_topic: "/forward_velocity_controller/commands".into(),
-            command_joints: None,
-            clock: Clock::Wall,
-            stale_ticks: 5,
-            diagnostics_rate: 10.0,
-        }
+/// A positive, finite rate (Hz).
+fn rate(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(r) if r.is_finite() && r > 0.0 => Ok(r),
+        _ => Err(format!("a rate is a finite number of Hz > 0, got {text}")),
     }
 }
 
@@ -380,6 +383,79 @@ impl Running<'_> {
     }
 }
 
+impl<'a> Running<'a> {
+    /// The node before its first tick.
+    fn new(
+        loaded: &'a LoadedSpec,
+        controller: Controller,
+        options: &'a Ros2Options,
+        topics: Topics,
+        log: Log<'a>,
+        me: String,
+        order: Vec<usize>,
+    ) -> Self {
+        let world = controller.world();
+        let joints: Vec<String> = world
+            .robot_columns()
+            .map(|i| world.column_name(i))
+            .collect();
+        Running {
+            loaded,
+            controller,
+            options,
+            topics,
+            log,
+            me: me.clone(),
+            order,
+            state: JointMap::new(joints.clone()),
+            watchdog: Watchdog::new(options.stale_ticks),
+            wrench: None,
+            tick: Tick::default(),
+            command: Float64MultiArray {
+                data: vec![0.0; joints.len()],
+                ..Default::default()
+            },
+            latency: TickTimes::new(),
+            state_age: TickTimes::new(),
+            report: Ros2Report {
+                node: me,
+                ticks: 0,
+                commands: 0,
+                stop_commands: 0,
+                failed_ticks: 0,
+                refused_messages: 0,
+                overruns: 0,
+                latency_us: None,
+                state_to_command_us: None,
+            },
+            condition: Condition::Waiting,
+            phase_sent: None,
+            start: Instant::now(),
+            first_stamp: None,
+            last_stamp: None,
+        }
+    }
+
+    /// After Ctrl-C: the stop command, and what the node did.
+    fn finish(mut self, period: Duration) -> Ros2Report {
+        // Ctrl-C: the stop command, twice a tick apart in case one is lost.
+        for _ in 0..2 {
+            self.command.data.fill(0.0);
+            publish(&self.topics.command, self.command.clone(), &mut self.log);
+            self.report.stop_commands += 1;
+            std::thread::sleep(period.max(Duration::from_millis(20)));
+        }
+        let mut report = self.report;
+        report.latency_us = self.latency.percentiles();
+        report.state_to_command_us = self.state_age.percentiles();
+        self.log.line(&format!(
+            "stopped after {} ticks: {} commands, {} stop commands, {} failed ticks, {} messages refused",
+            report.ticks, report.commands, report.stop_commands, report.failed_ticks, report.refused_messages
+        ));
+        report
+    }
+}
+
 /// Runs the node until `stop` is set; log lines go to `log`.
 pub fn run<'a>(
     loaded: &'a LoadedSpec,
@@ -424,41 +500,7 @@ pub fn run<'a>(
             .collect::<Vec<_>>()
             .join(", ")
     ));
-    let mut running = Running {
-        loaded,
-        controller,
-        options,
-        topics,
-        log,
-        me: me.clone(),
-        order,
-        state: JointMap::new(joints.clone()),
-        watchdog: Watchdog::new(options.stale_ticks),
-        wrench: None,
-        tick: Tick::default(),
-        command: Float64MultiArray {
-            data: vec![0.0; joints.len()],
-            ..Default::default()
-        },
-        latency: TickTimes::new(),
-        state_age: TickTimes::new(),
-        report: Ros2Report {
-            node: me,
-            ticks: 0,
-            commands: 0,
-            stop_commands: 0,
-            failed_ticks: 0,
-            refused_messages: 0,
-            overruns: 0,
-            latency_us: None,
-            state_to_command_us: None,
-        },
-        condition: Condition::Waiting,
-        phase_sent: None,
-        start: Instant::now(),
-        first_stamp: None,
-        last_stamp: None,
-    };
+    let mut running = Running::new(loaded, controller, options, topics, log, me, order);
     let every = ((rate / options.diagnostics_rate).round() as u64).max(1);
     let mut next = running.start;
     while !stop.load(Ordering::SeqCst) {
@@ -477,25 +519,7 @@ pub fn run<'a>(
             running.publish_status(every);
         }
     }
-    // Ctrl-C: the stop command, twice a tick apart in case one is lost.
-    for _ in 0..2 {
-        running.command.data.fill(0.0);
-        publish(
-            &running.topics.command,
-            running.command.clone(),
-            &mut running.log,
-        );
-        running.report.stop_commands += 1;
-        std::thread::sleep(period.max(Duration::from_millis(20)));
-    }
-    let mut report = running.report;
-    report.latency_us = running.latency.percentiles();
-    report.state_to_command_us = running.state_age.percentiles();
-    running.log.line(&format!(
-        "stopped after {} ticks: {} commands, {} stop commands, {} failed ticks, {} messages refused",
-        report.ticks, report.commands, report.stop_commands, report.failed_ticks, report.refused_messages
-    ));
-    Ok(report)
+    Ok(running.finish(period))
 }
 
 /// The next message of `s`, if one has arrived; a sample that does not
