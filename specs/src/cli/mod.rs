@@ -8,14 +8,17 @@
 //! `"complete": false`); 1 — an error (a bad spec, an unwritable folder, a
 //! failed `solve-qp`); 2 — bad usage.
 
+mod print;
+
 use crate::controller::Controller;
 use crate::kinematics_report::report;
 use crate::load::load_spec;
 use crate::output::default_folder;
 use crate::problem_file::parse_problem;
 use crate::registry::Registry;
-use crate::runner::{self, RunOptions, RunOutput};
+use crate::runner::{self, RunOptions};
 use clap::{ArgGroup, Parser, Subcommand};
+use print::print_summary;
 use qpstack_robots::{load_urdf, UrdfOptions};
 use qpstack_solvers::Backend;
 use std::collections::HashMap;
@@ -106,27 +109,7 @@ enum Command {
         frames: Option<Vec<String>>,
     },
     /// Run a spec's scenario: writes timeseries.csv, summary.json, the figures and replay.html.
-    Run {
-        /// The RON spec.
-        spec: PathBuf,
-        /// Output folder (default: out/<spec name>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// The QP backend, overriding the spec's.
-        #[arg(long, value_parser = backend)]
-        solver: Option<Backend>,
-        /// Override a spec value, e.g. --set scenario.duration=5 (repeatable).
-        #[arg(long = "set", value_name = "PATH=VALUE")]
-        set: Vec<String>,
-        /// Do not write replay.html.
-        #[arg(long)]
-        no_replay: bool,
-        /// Replay the measured states (`t`, `q/<joint>`) of another run's
-        /// timeseries.csv instead of integrating the command: the same states
-        /// into two builds (scripts/same-answers).
-        #[arg(long, value_name = "TIMESERIES_CSV")]
-        states: Option<PathBuf>,
-    },
+    Run(RunArgs),
     /// Run several specs on the first one's scenario and compare them.
     Compare {
         /// The RON specs.
@@ -207,6 +190,30 @@ enum Command {
     },
 }
 
+/// `qpstack run`'s arguments.
+#[derive(clap::Args)]
+struct RunArgs {
+    /// The RON spec.
+    spec: PathBuf,
+    /// Output folder (default: out/<spec name>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// The QP backend, overriding the spec's.
+    #[arg(long, value_parser = backend)]
+    solver: Option<Backend>,
+    /// Override a spec value, e.g. --set scenario.duration=5 (repeatable).
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    set: Vec<String>,
+    /// Do not write replay.html.
+    #[arg(long)]
+    no_replay: bool,
+    /// Replay the measured states (`t`, `q/<joint>`) of another run's
+    /// timeseries.csv instead of integrating the command: the same states
+    /// into two builds (scripts/same-answers).
+    #[arg(long, value_name = "TIMESERIES_CSV")]
+    states: Option<PathBuf>,
+}
+
 /// A positive, finite number of seconds.
 fn seconds(text: &str) -> Result<std::time::Duration, String> {
     let s: f64 = text
@@ -285,47 +292,7 @@ pub fn run_with_registry(
 fn dispatch(command: Command, out: &mut dyn Write, registry: &Registry) -> Result<Outcome, String> {
     let io = |e: std::io::Error| e.to_string();
     match command {
-        Command::Run {
-            spec,
-            out: dir,
-            solver,
-            set,
-            no_replay,
-            states,
-        } => {
-            let loaded = load_spec(&spec, &set).map_err(|e| e.to_string())?;
-            let replayed = states.as_ref().map(|p| format!("--states {}", p.display()));
-            let states = match states {
-                Some(path) => {
-                    let c = Controller::from_spec(&loaded, registry).map_err(|e| e.to_string())?;
-                    let w = c.world();
-                    let joints: Vec<String> = w.robot_columns().map(|i| w.column_name(i)).collect();
-                    Some(runner::States::read(&path, &joints).map_err(|e| e.to_string())?)
-                }
-                None => None,
-            };
-            let mut overrides = set.clone();
-            overrides.extend(solver.map(|b| format!("--solver {b}")));
-            overrides.extend(replayed);
-            let dir = dir.unwrap_or_else(|| default_folder(&loaded.spec.name, &overrides));
-            stop_on_ctrl_c();
-            let options = RunOptions {
-                backend: solver,
-                out: Some(&dir),
-                progress: std::io::stderr().is_terminal(),
-                stop: Some(&STOP),
-                overrides,
-                no_replay,
-                states: states.as_ref(),
-            };
-            let output = runner::run(&loaded, registry, &options).map_err(|e| e.to_string())?;
-            print_summary(out, &output, &dir).map_err(io)?;
-            if !no_replay {
-                let page = dir.join("replay.html");
-                writeln!(out, "watch it: open {} in a browser", page.display()).map_err(io)?;
-            }
-            Ok(Outcome::of(&[&output.summary]))
-        }
+        Command::Run(args) => run_spec(args, out, registry),
         Command::Compare {
             specs,
             out: dir,
@@ -365,60 +332,11 @@ fn dispatch(command: Command, out: &mut dyn Write, registry: &Registry) -> Resul
         #[cfg(feature = "ros2")]
         Command::Ros2 {
             spec,
-            mut node,
+            node,
             report,
             set,
-        } => {
-            let loaded = load_spec(&spec, &set).map_err(|e| e.to_string())?;
-            let controller = Controller::from_spec(&loaded, registry).map_err(|e| e.to_string())?;
-            node.domain_id = match std::env::var("ROS_DOMAIN_ID") {
-                Ok(d) if !d.is_empty() => d
-                    .parse()
-                    .map_err(|_| format!("ROS_DOMAIN_ID is a number from 0 to 232, not `{d}`"))?,
-                _ => 0,
-            };
-            stop_on_ctrl_c();
-            let done = crate::ros2::run(&loaded, controller, &node, &STOP, &mut std::io::stderr())
-                .map_err(|e| e.to_string())?;
-            if let Some(path) = report {
-                let text = serde_json::to_string_pretty(&done).map_err(|e| e.to_string())?;
-                std::fs::write(&path, text + "\n")
-                    .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
-            }
-            Ok(Outcome::Done)
-        }
-        Command::Check { spec, set } => {
-            let loaded = load_spec(&spec, &set).map_err(|e| e.to_string())?;
-            let controller = Controller::from_spec(&loaded, registry).map_err(|e| e.to_string())?;
-            if loaded.spec.scenario.is_some() {
-                crate::scenario::Scenario::new(&loaded, "check").map_err(|e| e.to_string())?;
-            }
-            let stages = controller.stack().stages();
-            let tasks: usize = stages.iter().map(|s| s.constraints().len()).sum();
-            writeln!(
-                out,
-                "{}: ok ({} stages, {} tasks, {} velocities, backend {})",
-                spec.display(),
-                stages.len(),
-                tasks,
-                controller.world().width(),
-                controller.backend_name()
-            )
-            .map_err(io)?;
-            if let (true, Some(urdf)) = (
-                loaded.spec.collision.from_urdf,
-                loaded.spec.robot.urdf.as_deref(),
-            ) {
-                let tree = controller.world().state.tree();
-                let read = qpstack_robots::load_urdf_collision(&loaded.resolve(urdf), tree)
-                    .map_err(|e| e.to_string())?;
-                for skipped in &read.skipped {
-                    writeln!(out, "  collision: skipped {skipped} (not a primitive)")
-                        .map_err(io)?;
-                }
-            }
-            Ok(Outcome::Done)
-        }
+        } => ros2(spec, node, report, set, registry),
+        Command::Check { spec, set } => check(spec, set, out, registry),
         Command::Kinematics {
             robot,
             urdf,
@@ -483,114 +401,6 @@ fn solve_qp(
     writeln!(out, "{json}").map_err(|e| e.to_string())
 }
 
-/// The run's summary in a few lines: the paper's measures only where they
-/// apply; the motion measures, with a `warning:` line when the command
-/// reverses.
-fn print_summary(out: &mut dyn Write, o: &RunOutput, dir: &std::path::Path) -> std::io::Result<()> {
-    let s = &o.summary;
-    writeln!(
-        out,
-        "{}: {} ticks at {} Hz with {}",
-        s.spec,
-        s.ticks,
-        1.0 / s.dt,
-        s.solver
-    )?;
-    if let (Some(d6), Some(d3)) = (
-        &s.dual_arm_manipulability,
-        &s.dual_arm_manipulability_translational,
-    ) {
-        writeln!(
-            out,
-            "  dual-arm manipulability (12): 6-D mean {:.4e} (std {:.2e}), 3-D mean {:.4e} (std {:.2e})",
-            d6.mean, d6.std, d3.mean, d3.std
-        )?;
-    }
-    if let Some(c) = &s.closed_loop_error {
-        writeln!(
-            out,
-            "  closed-loop error: {:.2e} m, {:.2e} rad",
-            c.translation_max, c.rotation_max
-        )?;
-    }
-    if let Some(d) = &s.base_command_disagreement {
-        writeln!(
-            out,
-            "  base disagreement: mean {:.2e}, max {:.2e}",
-            d.mean, d.max
-        )?;
-    }
-    for (name, c) in &s.constraints {
-        writeln!(
-            out,
-            "  task {name}: final value {:.4e} (desired {:.4e}), residual {:.2e} (max {:.2e}){}",
-            c.final_value,
-            c.desired,
-            c.final_residual,
-            c.max_residual,
-            c.final_score
-                .map(|s| format!(", score {s:.2e}"))
-                .unwrap_or_default()
-        )?;
-    }
-    if let Some(c) = s.max_command_change {
-        writeln!(
-            out,
-            "  largest command change between ticks: {c:.4e} (over Δt: {:.4e} rad/s²)",
-            c / s.dt
-        )?;
-    }
-    if let Some(m) = &s.motion {
-        writeln!(out, "  {}", m.line())?;
-        if let Some(w) = m.warning() {
-            writeln!(out, "{w}")?;
-        }
-    }
-    writeln!(
-        out,
-        "  soft-limit violations {}; failed ticks {} of {}; degraded ticks {}",
-        s.joint_limit_violations, s.failed_ticks, s.ticks, s.degraded_ticks
-    )?;
-    if let Some(p) = &s.program {
-        for t in &p.transitions {
-            writeln!(
-                out,
-                "  t = {:.3} s: {} → {} ({})",
-                t.time, t.from, t.to, t.why
-            )?;
-        }
-        let end = match (&p.failure, p.finished) {
-            (Some(f), _) => format!("failed: {f}"),
-            (None, true) => "finished".to_string(),
-            (None, false) => "did not reach a final phase".to_string(),
-        };
-        writeln!(out, "  program: ended in phase `{}`, {end}", p.final_phase)?;
-    }
-    if let Some(f) = &s.first_failure {
-        writeln!(out, "  first failure at {f}")?;
-    }
-    if let Some(d) = &s.first_degradation {
-        writeln!(out, "  first degraded tick at {d}")?;
-    }
-    match &s.tick_time_us {
-        Some(p) => writeln!(out, "  tick time: p50 {:.0} µs, p99 {:.0} µs", p.p50, p.p99)?,
-        None => writeln!(out, "  tick time: no tick solved")?,
-    }
-    if !s.complete {
-        writeln!(
-            out,
-            "  stopped by Ctrl-C after {} ticks: the outputs hold what ran",
-            s.ticks
-        )?;
-    }
-    writeln!(
-        out,
-        "wrote {0}/timeseries.csv, {0}/summary.json and figures {1} (.png, .svg)",
-        dir.display(),
-        o.figures.join(", ")
-    )
-}
-
 fn read_config(path: &PathBuf) -> Result<HashMap<String, f64>, String> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
@@ -606,6 +416,118 @@ fn read_config(path: &PathBuf) -> Result<HashMap<String, f64>, String> {
             )
         })?;
     Ok(config.into_iter().collect())
+}
+
+/// `qpstack run`: the scenario, its outputs, and the summary printed.
+fn run_spec(args: RunArgs, out: &mut dyn Write, registry: &Registry) -> Result<Outcome, String> {
+    let io = |e: std::io::Error| e.to_string();
+    let RunArgs {
+        spec,
+        out: dir,
+        solver,
+        set,
+        no_replay,
+        states,
+    } = args;
+    let loaded = load_spec(&spec, &set).map_err(|e| e.to_string())?;
+    let replayed = states.as_ref().map(|p| format!("--states {}", p.display()));
+    let states = match states {
+        Some(path) => {
+            let c = Controller::from_spec(&loaded, registry).map_err(|e| e.to_string())?;
+            let w = c.world();
+            let joints: Vec<String> = w.robot_columns().map(|i| w.column_name(i)).collect();
+            Some(runner::States::read(&path, &joints).map_err(|e| e.to_string())?)
+        }
+        None => None,
+    };
+    let mut overrides = set.clone();
+    overrides.extend(solver.map(|b| format!("--solver {b}")));
+    overrides.extend(replayed);
+    let dir = dir.unwrap_or_else(|| default_folder(&loaded.spec.name, &overrides));
+    stop_on_ctrl_c();
+    let options = RunOptions {
+        backend: solver,
+        out: Some(&dir),
+        progress: std::io::stderr().is_terminal(),
+        stop: Some(&STOP),
+        overrides,
+        no_replay,
+        states: states.as_ref(),
+    };
+    let output = runner::run(&loaded, registry, &options).map_err(|e| e.to_string())?;
+    print_summary(out, &output, &dir).map_err(io)?;
+    if !no_replay {
+        let page = dir.join("replay.html");
+        writeln!(out, "watch it: open {} in a browser", page.display()).map_err(io)?;
+    }
+    Ok(Outcome::of(&[&output.summary]))
+}
+
+/// `qpstack ros2`: the node until Ctrl-C, then its report.
+#[cfg(feature = "ros2")]
+fn ros2(
+    spec: PathBuf,
+    mut node: crate::ros2::Ros2Options,
+    report: Option<PathBuf>,
+    set: Vec<String>,
+    registry: &Registry,
+) -> Result<Outcome, String> {
+    let loaded = load_spec(&spec, &set).map_err(|e| e.to_string())?;
+    let controller = Controller::from_spec(&loaded, registry).map_err(|e| e.to_string())?;
+    node.domain_id = match std::env::var("ROS_DOMAIN_ID") {
+        Ok(d) if !d.is_empty() => d
+            .parse()
+            .map_err(|_| format!("ROS_DOMAIN_ID is a number from 0 to 232, not `{d}`"))?,
+        _ => 0,
+    };
+    stop_on_ctrl_c();
+    let done = crate::ros2::run(&loaded, controller, &node, &STOP, &mut std::io::stderr())
+        .map_err(|e| e.to_string())?;
+    if let Some(path) = report {
+        let text = serde_json::to_string_pretty(&done).map_err(|e| e.to_string())?;
+        std::fs::write(&path, text + "\n")
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    Ok(Outcome::Done)
+}
+
+/// `qpstack check`: builds the controller (and the scenario, if any) and says what it found.
+fn check(
+    spec: PathBuf,
+    set: Vec<String>,
+    out: &mut dyn Write,
+    registry: &Registry,
+) -> Result<Outcome, String> {
+    let io = |e: std::io::Error| e.to_string();
+    let loaded = load_spec(&spec, &set).map_err(|e| e.to_string())?;
+    let controller = Controller::from_spec(&loaded, registry).map_err(|e| e.to_string())?;
+    if loaded.spec.scenario.is_some() {
+        crate::scenario::Scenario::new(&loaded, "check").map_err(|e| e.to_string())?;
+    }
+    let stages = controller.stack().stages();
+    let tasks: usize = stages.iter().map(|s| s.constraints().len()).sum();
+    writeln!(
+        out,
+        "{}: ok ({} stages, {} tasks, {} velocities, backend {})",
+        spec.display(),
+        stages.len(),
+        tasks,
+        controller.world().width(),
+        controller.backend_name()
+    )
+    .map_err(io)?;
+    if let (true, Some(urdf)) = (
+        loaded.spec.collision.from_urdf,
+        loaded.spec.robot.urdf.as_deref(),
+    ) {
+        let tree = controller.world().state.tree();
+        let read = qpstack_robots::load_urdf_collision(&loaded.resolve(urdf), tree)
+            .map_err(|e| e.to_string())?;
+        for skipped in &read.skipped {
+            writeln!(out, "  collision: skipped {skipped} (not a primitive)").map_err(io)?;
+        }
+    }
+    Ok(Outcome::Done)
 }
 
 #[cfg(test)]
