@@ -175,6 +175,7 @@ class Robot:
         self.q = [float(v) for v in q0]
         self.rate = rate
         self.publishing = True
+        self.clock = time.time  # the joint states' stamps
         self.commands = []  # (time received, data)
         self.diagnostics = []
         self.lock = threading.Lock()
@@ -222,7 +223,7 @@ class Robot:
                 last = now
                 if self.publishing:
                     msg = JointState_(
-                        header=Header_(stamp=stamp(time.time())), name=self.names, position=self.q
+                        header=Header_(stamp=stamp(self.clock())), name=self.names, position=self.q
                     )
                     self.state_writer.write(msg)
             next_tick += period

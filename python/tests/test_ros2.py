@@ -278,3 +278,33 @@ def test_a_wrench_topic_where_the_spec_uses_one_and_the_phase_of_a_program(ros2_
         assert node.interrupt() == 0
     finally:
         SPEC = saved
+
+
+def test_with_clock_stamps_time_is_the_joint_states_stamps(ros2_cli, tmp_path, controller):
+    node = Node(ros2_cli, tmp_path, "--clock", "stamps")
+    robot = ros2_robot.Robot(node.domain, controller.joint_names, controller.initial_positions())
+    try:
+        robot.start()
+        wait_for(lambda: len(robot.commands) > 50, 15, "no command", node)
+        time.sleep(0.3)
+        assert any(any(v != 0.0 for v in c) for _, c in robot.commands_since(time.perf_counter() - 0.1))
+        # Simulated time stops: a state with the same stamp is no new state, so
+        # after the stated ticks only the stop command comes.
+        with robot.lock:
+            frozen = robot.clock()
+            robot.clock = lambda: frozen
+            stopped = time.perf_counter()
+        time.sleep(0.5)
+        after = robot.commands_since(stopped)
+        assert len([c for _, c in after if any(v != 0.0 for v in c)]) <= STALE_TICKS + 3
+        assert after and all(v == 0.0 for v in after[-1][1])
+        # It goes on: the stamps move again.
+        with robot.lock:
+            robot.clock = time.time
+            resumed = time.perf_counter()
+        wait_for(lambda: any(any(v != 0.0 for v in c) for _, c in robot.commands_since(resumed)), 2.0, "no resume", node)
+        assert node.interrupt() == 0
+        assert json.loads(node.report.read_text())["failed_ticks"] == 0
+    finally:
+        robot.close()
+        node.kill()
