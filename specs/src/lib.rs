@@ -11,7 +11,7 @@
 //! ([`motion`]: accelerations, reversals, time at a velocity bound).
 //!
 //! With the default feature `cli`: the simulated scenario ([`scenario`],
-//! [`runner`], [`record`], [`summary`], [`output`], [`metrics`], [`plots`],
+//! [`runner`], [`simulation`], [`record`], [`summary`], [`output`], [`metrics`], [`plots`],
 //! [`replay`], [`compare`], [`mod@bench`]) and the command line ([`cli`]).
 //! A robot program depends on this crate
 //! with `default-features = false` and gets the controller without clap,
@@ -50,6 +50,8 @@ pub mod ros2;
 pub mod runner;
 #[cfg(feature = "cli")]
 pub mod scenario;
+#[cfg(feature = "cli")]
+pub mod simulation;
 pub mod spec;
 #[cfg(feature = "cli")]
 pub mod summary;
