@@ -48,6 +48,7 @@
 use crate::constraint::Relation;
 use crate::error::KinematicsError;
 use crate::spatial::{skew, Pose, Twist, Wrench};
+use crate::tree::LinkId;
 use crate::world::World;
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, UnitQuaternion, Vector3};
 use thiserror::Error;
@@ -113,6 +114,18 @@ pub trait Task: Send {
     /// velocity in the task's reference axes), fed forward as `∂γ/∂t`.
     /// Default: [`TaskError::NoTarget`].
     fn set_target(&mut self, _pose: &Pose, _twist: &Twist) -> Result<(), TaskError> {
+        Err(TaskError::NoTarget)
+    }
+    /// The target a tracking task follows at `time`: its reference link
+    /// and the target's pose in it (a target set since the last tick
+    /// included). Default: none.
+    fn target(&self, _world: &World, _time: f64) -> Option<(LinkId, Pose)> {
+        None
+    }
+    /// Returns a tracking task that was given a target by
+    /// [`set_target`](Self::set_target) to the trajectory it was made with,
+    /// from the next tick on. Default: [`TaskError::NoTarget`].
+    fn release_target(&mut self) -> Result<(), TaskError> {
         Err(TaskError::NoTarget)
     }
     /// Called when a program switches the task on: a task that holds a

@@ -52,6 +52,7 @@ pub mod runner;
 pub mod scenario;
 #[cfg(feature = "cli")]
 pub mod simulation;
+pub mod skeleton;
 pub mod spec;
 #[cfg(feature = "cli")]
 pub mod summary;

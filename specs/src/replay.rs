@@ -18,6 +18,7 @@ use crate::controller::Controller;
 use crate::load::{LoadedSpec, SpecError};
 use crate::resolve::link_in;
 use crate::runner::{RunError, RunOutput};
+use crate::skeleton::{scaled, Skeleton};
 use crate::spec::{FrameSpec, TaskKind};
 use qpstack_core::{KinematicState, KinematicTree, LinkId};
 use serde::{Deserialize, Serialize};
@@ -30,8 +31,7 @@ pub const MAX_FRAMES: usize = 1000;
 const TEMPLATE: &str = include_str!("../replay/replay.html");
 const SCRIPT: &str = include_str!("../replay/replay.js");
 
-/// Positions are written as integers in units of 0.1 mm.
-pub const POSITION_SCALE: f64 = 1e4;
+pub use crate::skeleton::POSITION_SCALE;
 
 /// What the replay draws besides the time series: the robot's tree, which
 /// columns hold its joints, and the spec's geometry.
@@ -247,18 +247,14 @@ pub fn data(output: &RunOutput) -> Result<ReplayData, ReplayError> {
         tick,
         reason: e.to_string(),
     };
-    // The links drawn: the root, every frame the scene names, and every link
-    // away from its parent's origin at the first tick (fixed frames stacked
-    // on one origin add nothing to a stick figure).
+    // The skeleton as the first shown tick has it.
     let first = shown.first().copied().unwrap_or(0);
     let q0 = if ticks > 0 {
         q_at(first)
     } else {
         vec![0.0; tree.dof()]
     };
-    let state = KinematicState::new(tree.clone(), &q0).map_err(|e| kinematics(first, e))?;
-    let root = tree.root();
-    let links = tree.links();
+    let mut state = KinematicState::new(tree.clone(), &q0).map_err(|e| kinematics(first, e))?;
     let named: Vec<usize> = scene
         .tools
         .iter()
@@ -266,48 +262,13 @@ pub fn data(output: &RunOutput) -> Result<ReplayData, ReplayError> {
         .chain(scene.obstacles.iter().map(|o| o.frame))
         .chain(scene.heights.iter().map(|h| h.frame))
         .collect();
-    let parent_of = |i: usize| links[i].parent_joint.map(|j| tree.joints()[j].parent.0);
-    let position = |st: &KinematicState, i: usize| st.relative_pose(root, LinkId(i)).translation;
-    let kept: Vec<bool> = (0..links.len())
-        .map(|i| match parent_of(i) {
-            None => true,
-            Some(p) => {
-                named.contains(&i) || (position(&state, i) - position(&state, p)).norm() > 1e-3
-            }
-        })
-        .collect();
-    let index: Vec<Option<usize>> = kept
-        .iter()
-        .scan(0usize, |n, &k| {
-            let here = k.then_some(*n);
-            *n += usize::from(k);
-            Some(here)
-        })
-        .collect();
-    // A kept link's parent is its nearest kept ancestor.
-    let kept_parent = |mut i: usize| -> Option<usize> {
-        while let Some(p) = parent_of(i) {
-            if let Some(k) = index[p] {
-                return Some(k);
-            }
-            i = p;
-        }
-        None
-    };
-    let drawn: Vec<usize> = (0..links.len()).filter(|&i| kept[i]).collect();
-    let at = |i: usize| {
-        // Every named frame is kept, so it has an index.
-        index[i].unwrap_or(0)
-    };
-    let mut state = state;
+    let skeleton = Skeleton::new(&state, &named);
+    let at = |i: usize| skeleton.index(i);
     let mut positions = Vec::with_capacity(shown.len());
     for &k in &shown {
         state.update(&q_at(k)).map_err(|e| kinematics(k, e))?;
-        let mut frame = Vec::with_capacity(3 * drawn.len());
-        for &i in &drawn {
-            let p = position(&state, i);
-            frame.extend(p.iter().map(|x| (x * POSITION_SCALE).round() as i64));
-        }
+        let mut frame = Vec::with_capacity(3 * skeleton.names().len());
+        skeleton.positions_into(&state, &mut frame);
         positions.push(frame);
     }
     let wanted = |c: &str| {
@@ -344,9 +305,7 @@ pub fn data(output: &RunOutput) -> Result<ReplayData, ReplayError> {
             let at = |k: usize| -> Option<[i64; 3]> {
                 let p = [s.rows[k][i], s.rows[k][i + 1], s.rows[k][i + 2]];
                 // Positions of a few metres: the scaled value fits an i64.
-                p.iter()
-                    .all(|x| x.is_finite())
-                    .then(|| p.map(|x| (x * POSITION_SCALE).round() as i64))
+                p.iter().all(|x| x.is_finite()).then(|| p.map(scaled))
             };
             (task.to_string(), shown.iter().map(|&k| at(k)).collect())
         })
@@ -374,8 +333,8 @@ pub fn data(output: &RunOutput) -> Result<ReplayData, ReplayError> {
         step,
         t: shown.iter().map(|&k| s.rows[k][t_index]).collect(),
         tick: shown,
-        links: drawn.iter().map(|&i| links[i].name.clone()).collect(),
-        parents: drawn.iter().map(|&i| kept_parent(i)).collect(),
+        links: skeleton.names().to_vec(),
+        parents: skeleton.parents().to_vec(),
         positions,
         grasp: scene.grasp.map(|(l, r)| [at(l.0), at(r.0)]),
         tools: scene

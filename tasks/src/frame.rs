@@ -106,6 +106,9 @@ pub struct FrameTracking {
     part: Part,
     /// A target set by [`Task::set_target`], taken up at the next update.
     pending: Option<(Pose, Twist)>,
+    /// The trajectory it was made with, which [`Task::release_target`]
+    /// returns to.
+    planned: Option<Trajectory>,
     /// The frame's Jacobian and the target frame's.
     jacobian: JacobianBuffer,
     target_jacobian: JacobianBuffer,
@@ -114,12 +117,17 @@ pub struct FrameTracking {
 impl FrameTracking {
     /// `frame` follows `target`, rows `part`, in `reference`'s coordinates.
     pub fn new(frame: Frame, reference: LinkId, target: Target, part: Part) -> Self {
+        let planned = match &target {
+            Target::Trajectory(t) => Some(t.clone()),
+            Target::Frame(_) => None,
+        };
         Self {
             frame,
             reference,
             target,
             part,
             pending: None,
+            planned,
             jacobian: JacobianBuffer::default(),
             target_jacobian: JacobianBuffer::default(),
         }
@@ -205,6 +213,21 @@ impl Task for FrameTracking {
             )));
         }
         self.pending = Some((*pose, *twist));
+        Ok(())
+    }
+
+    fn target(&self, world: &World, time: f64) -> Option<(LinkId, Pose)> {
+        let pose = match &self.pending {
+            Some((pose, _)) => *pose,
+            None => self.target_pose(world, time).ok()?.0,
+        };
+        Some((self.reference, pose))
+    }
+
+    fn release_target(&mut self) -> Result<(), TaskError> {
+        let planned = self.planned.clone().ok_or(TaskError::NoTarget)?;
+        self.pending = None;
+        self.target = Target::Trajectory(planned);
         Ok(())
     }
 

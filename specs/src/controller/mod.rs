@@ -42,6 +42,7 @@
 //! On any error (NaN in the input, a failing solver) `step` returns it and
 //! the safe command is to stop: [`Controller::stop_command`].
 
+mod handles;
 mod tick;
 
 pub use tick::{ControllerError, TaskHandle, Tick};
@@ -212,53 +213,6 @@ impl Controller {
         DVector::zeros(self.world.robot_columns().len())
     }
 
-    /// The task called `name`: `stage/task`, or `task` alone when only one
-    /// stage has a task of that name.
-    pub fn target(&self, name: &str) -> Result<TaskHandle, ControllerError> {
-        let stages = self.stack.stages();
-        let (stage, task) = match name.split_once('/') {
-            Some((s, t)) => (Some(s), t),
-            None => (None, name),
-        };
-        let found: Vec<TaskHandle> = stages
-            .iter()
-            .enumerate()
-            .filter(|(_, s)| stage.is_none_or(|n| s.name() == n))
-            .filter_map(|(i, s)| {
-                let constraint = s.constraint_index(task).ok()?;
-                Some(TaskHandle {
-                    stage: i,
-                    constraint,
-                })
-            })
-            .collect();
-        match found[..] {
-            [one] => Ok(one),
-            [] => {
-                let all: Vec<String> = stages
-                    .iter()
-                    .flat_map(|s| {
-                        s.constraints()
-                            .iter()
-                            .map(move |c| format!("{}/{}", s.name(), c.name))
-                    })
-                    .collect();
-                let closest =
-                    qpstack_core::error::closest_names(name, all.iter().map(String::as_str));
-                Err(ControllerError::UnknownTask(format!(
-                    "no task `{name}`{}",
-                    match closest.first() {
-                        Some(c) => format!(": did you mean `{c}`?"),
-                        None => format!(" (tasks: {})", all.join(", ")),
-                    }
-                )))
-            }
-            _ => Err(ControllerError::UnknownTask(format!(
-                "several stages have a task `{name}`: write `stage/{name}`"
-            ))),
-        }
-    }
-
     /// The virtual chain `chain`'s velocities `χ̇` in `tick`.
     pub fn chain_velocities(
         &self,
@@ -306,30 +260,6 @@ impl Controller {
         self.moved.retain(|m| m.0 != id);
         self.moved.push((id, *pose, *twist));
         Ok(())
-    }
-
-    /// The `stage/task` name of `handle`.
-    pub fn task_name(&self, handle: TaskHandle) -> String {
-        let s = &self.stack.stages()[handle.stage];
-        format!("{}/{}", s.name(), s.constraints()[handle.constraint].name)
-    }
-
-    /// Sets the target of task `handle`: `pose` at the next tick, moving on
-    /// with `twist = [v; ω]` (origin velocity, angular velocity, in the
-    /// task's reference axes), which is fed forward. A NaN, a non-rotation,
-    /// or a task that follows no target is refused and changes nothing.
-    pub fn set_target(
-        &mut self,
-        handle: TaskHandle,
-        pose: &Pose,
-        twist: &Twist,
-    ) -> Result<(), ControllerError> {
-        let name = self.task_name(handle);
-        let task = self.stack.stages_mut()[handle.stage]
-            .task_mut(handle.constraint)
-            .ok_or_else(|| ControllerError::UnknownTask(name.clone()))?;
-        task.set_target(pose, twist)
-            .map_err(|source| ControllerError::Target { task: name, source })
     }
 
     /// Each stage's first-level QP at the state and inputs of the last
