@@ -119,7 +119,7 @@ impl Controller {
         let (reference, target) =
             c.task
                 .target(&self.world, self.inputs.time)
-                .ok_or_else(|| ControllerError::Target {
+                .ok_or(ControllerError::Target {
                     task: name,
                     source: qpstack_core::TaskError::NoTarget,
                 })?;
