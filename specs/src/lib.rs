@@ -28,6 +28,8 @@ pub mod compare;
 pub mod controller;
 pub mod description;
 pub mod kinematics_report;
+#[cfg(feature = "cli")]
+pub mod live;
 pub mod load;
 #[cfg(feature = "cli")]
 pub mod metrics;
@@ -58,3 +60,5 @@ pub mod spec;
 pub mod summary;
 pub mod synthetic;
 pub mod table;
+#[cfg(feature = "viewer")]
+pub mod viewer;

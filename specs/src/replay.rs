@@ -18,7 +18,7 @@ use crate::controller::Controller;
 use crate::load::{LoadedSpec, SpecError};
 use crate::resolve::link_in;
 use crate::runner::{RunError, RunOutput};
-use crate::skeleton::{scaled, Skeleton};
+use crate::skeleton::{html_escape, scaled, Geometry, Skeleton};
 use crate::spec::{FrameSpec, TaskKind};
 use qpstack_core::{KinematicState, KinematicTree, LinkId};
 use serde::{Deserialize, Serialize};
@@ -30,8 +30,9 @@ pub const MAX_FRAMES: usize = 1000;
 
 const TEMPLATE: &str = include_str!("../replay/replay.html");
 const SCRIPT: &str = include_str!("../replay/replay.js");
+const SCENE: &str = include_str!("../replay/scene.js");
 
-pub use crate::skeleton::POSITION_SCALE;
+pub use crate::skeleton::{HeightLimit, Obstacle, POSITION_SCALE};
 
 /// What the replay draws besides the time series: the robot's tree, which
 /// columns hold its joints, and the spec's geometry.
@@ -46,32 +47,6 @@ pub struct Scene {
     tools: Vec<(String, LinkId)>,
     obstacles: Vec<Obstacle>,
     heights: Vec<HeightLimit>,
-}
-
-/// An `Obstacle` task's keep-out region.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Obstacle {
-    /// The task's name.
-    pub name: String,
-    /// Centre in the world (m).
-    pub position: [f64; 3],
-    /// Keep-out radius (m).
-    pub radius: f64,
-    /// Measured in the floor plane (a vertical cylinder), else a sphere.
-    pub planar: bool,
-    /// The frame kept out, an index into the page's frames.
-    pub frame: usize,
-}
-
-/// A `Height` task's limit `z ≤ max` in the world.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct HeightLimit {
-    /// The task's name.
-    pub name: String,
-    /// The limit (m).
-    pub max: f64,
-    /// The frame held below it, an index into the page's frames.
-    pub frame: usize,
 }
 
 impl Scene {
@@ -146,6 +121,16 @@ impl Scene {
             obstacles,
             heights,
         })
+    }
+
+    /// What the scene adds to the robot, for the live page.
+    pub fn geometry(&self) -> Geometry {
+        Geometry {
+            grasp: self.grasp.map(|(l, r)| [l, r]),
+            tools: self.tools.clone(),
+            obstacles: self.obstacles.clone(),
+            heights: self.heights.clone(),
+        }
     }
 }
 
@@ -255,14 +240,7 @@ pub fn data(output: &RunOutput) -> Result<ReplayData, ReplayError> {
         vec![0.0; tree.dof()]
     };
     let mut state = KinematicState::new(tree.clone(), &q0).map_err(|e| kinematics(first, e))?;
-    let named: Vec<usize> = scene
-        .tools
-        .iter()
-        .map(|(_, l)| l.0)
-        .chain(scene.obstacles.iter().map(|o| o.frame))
-        .chain(scene.heights.iter().map(|h| h.frame))
-        .collect();
-    let skeleton = Skeleton::new(&state, &named);
+    let skeleton = Skeleton::new(&state, &scene.geometry().named());
     let at = |i: usize| skeleton.index(i);
     let mut positions = Vec::with_capacity(shown.len());
     for &k in &shown {
@@ -370,15 +348,9 @@ pub fn page(data: &ReplayData) -> Result<String, serde_json::Error> {
     let json = serde_json::to_string(data)?.replace("</", "<\\/");
     Ok(TEMPLATE
         .replace("{{title}}", &html_escape(&data.spec))
+        .replace("/*{{scene}}*/", SCENE)
         .replace("/*{{script}}*/", SCRIPT)
         .replace("{{data}}", &json))
-}
-
-fn html_escape(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
 }
 
 /// The data embedded in a page written by [`page`] (for tests and tools).

@@ -5,6 +5,7 @@
 //! frames stacked on one origin add nothing to a stick figure.
 
 use qpstack_core::{KinematicState, LinkId};
+use serde::{Deserialize, Serialize};
 
 /// Positions go to the pages as integers in units of 0.1 mm.
 pub const POSITION_SCALE: f64 = 1e4;
@@ -95,4 +96,65 @@ impl Skeleton {
 /// the scaled value fits an i64).
 pub fn scaled(x: f64) -> i64 {
     (x * POSITION_SCALE).round() as i64
+}
+
+/// An `Obstacle` task's keep-out region.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Obstacle {
+    /// The task's name.
+    pub name: String,
+    /// Centre in the world (m).
+    pub position: [f64; 3],
+    /// Keep-out radius (m).
+    pub radius: f64,
+    /// Measured in the floor plane (a vertical cylinder), else a sphere.
+    pub planar: bool,
+    /// The frame kept out, an index into the tree's links, or the page's frames once written there.
+    pub frame: usize,
+}
+
+/// A `Height` task's limit `z ≤ max` in the world.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HeightLimit {
+    /// The task's name.
+    pub name: String,
+    /// The limit (m).
+    pub max: f64,
+    /// The frame held below it, an index into the tree's links, or the page's frames once written there.
+    pub frame: usize,
+}
+
+/// What a page draws besides the robot, from the spec: the grasp's two
+/// grippers (the table between them), the frames whose paths are drawn,
+/// obstacles and height limits (their `frame` a link of the tree).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Geometry {
+    /// The grasp's grippers.
+    pub grasp: Option<[LinkId; 2]>,
+    /// Frames whose paths are drawn: `(label, link)`.
+    pub tools: Vec<(String, LinkId)>,
+    /// Obstacles.
+    pub obstacles: Vec<Obstacle>,
+    /// Height limits.
+    pub heights: Vec<HeightLimit>,
+}
+
+impl Geometry {
+    /// The links it names, which a skeleton keeps.
+    pub fn named(&self) -> Vec<usize> {
+        self.tools
+            .iter()
+            .map(|(_, l)| l.0)
+            .chain(self.obstacles.iter().map(|o| o.frame))
+            .chain(self.heights.iter().map(|h| h.frame))
+            .collect()
+    }
+}
+
+/// `s` made safe as HTML text (the pages' titles).
+pub(crate) fn html_escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
 }

@@ -198,6 +198,11 @@ impl Controller {
         &self.world
     }
 
+    /// The last tick's time (s; 0 before the first).
+    pub fn time(&self) -> f64 {
+        self.inputs.time
+    }
+
     /// The stack.
     pub fn stack(&self) -> &Stack {
         &self.stack
