@@ -105,9 +105,9 @@ pub fn run(
         if options.duration.is_some_and(|d| simulation.time() >= d) {
             break;
         }
-        for why in viewer.refusals() {
+        for report in viewer.reports() {
             // The log is the terminal: a failed write loses only the line.
-            let _ = writeln!(log, "live: refused a message: {why}");
+            let _ = writeln!(log, "live: {report}");
         }
         for (request, outcome) in viewer.apply_requests(simulation.controller_mut()) {
             if let Err(e) = outcome {

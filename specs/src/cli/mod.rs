@@ -110,6 +110,15 @@ enum Command {
     },
     /// Run a spec's scenario: writes timeseries.csv, summary.json, the figures and replay.html.
     Run(RunArgs),
+    /// Run a spec's scenario live, in real time, and serve a page that draws
+    /// the robot as it moves.
+    ///
+    /// Open the printed address in a browser: drag a target's ring to move
+    /// it (it holds where dropped until released), set each task's weight
+    /// and gain, pause, resume, reset and change the speed. Closing the page
+    /// leaves the run going; Ctrl-C (or --duration) ends it and writes its
+    /// outputs as `run` does, with the targets as they were set.
+    Live(LiveArgs),
     /// Run several specs on the first one's scenario and compare them.
     Compare {
         /// The RON specs.
@@ -214,6 +223,49 @@ struct RunArgs {
     states: Option<PathBuf>,
 }
 
+/// `qpstack live`'s arguments.
+#[derive(clap::Args)]
+struct LiveArgs {
+    /// The RON spec.
+    spec: PathBuf,
+    /// Output folder (default: out/<spec name>-live).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// The QP backend, overriding the spec's.
+    #[arg(long, value_parser = backend)]
+    solver: Option<Backend>,
+    /// Override a spec value (repeatable).
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    set: Vec<String>,
+    /// The port to serve the page on (default: a free one).
+    #[arg(long, default_value_t = 0)]
+    port: u16,
+    /// The address to serve on; anything but loopback lets other machines
+    /// move the robot's targets.
+    #[arg(long, default_value = "127.0.0.1")]
+    host: std::net::IpAddr,
+    /// Times real time, from 0.05 to 20.
+    #[arg(long, default_value_t = 1.0, value_parser = speed)]
+    speed: f64,
+    /// End after this many seconds of controller time (default: at Ctrl-C).
+    #[arg(long, value_name = "SECONDS", value_parser = seconds)]
+    duration: Option<std::time::Duration>,
+    /// Do not write replay.html.
+    #[arg(long)]
+    no_replay: bool,
+}
+
+/// A speed within the viewer's range.
+fn speed(text: &str) -> Result<f64, String> {
+    let (lo, hi) = crate::viewer::SPEEDS;
+    match text.parse::<f64>() {
+        Ok(v) if (lo..=hi).contains(&v) => Ok(v),
+        _ => Err(format!(
+            "a speed is a number from {lo} to {hi}, got `{text}`"
+        )),
+    }
+}
+
 /// A positive, finite number of seconds.
 fn seconds(text: &str) -> Result<std::time::Duration, String> {
     let s: f64 = text
@@ -293,6 +345,7 @@ fn dispatch(command: Command, out: &mut dyn Write, registry: &Registry) -> Resul
     let io = |e: std::io::Error| e.to_string();
     match command {
         Command::Run(args) => run_spec(args, out, registry),
+        Command::Live(args) => live(args, out, registry),
         Command::Compare {
             specs,
             out: dir,
@@ -460,6 +513,59 @@ fn run_spec(args: RunArgs, out: &mut dyn Write, registry: &Registry) -> Result<O
         let page = dir.join("replay.html");
         writeln!(out, "watch it: open {} in a browser", page.display()).map_err(io)?;
     }
+    Ok(Outcome::of(&[&output.summary]))
+}
+
+/// `qpstack live`: the page's address, the run until Ctrl-C or its
+/// duration, then its summary.
+fn live(args: LiveArgs, out: &mut dyn Write, registry: &Registry) -> Result<Outcome, String> {
+    let io = |e: std::io::Error| e.to_string();
+    let loaded = load_spec(&args.spec, &args.set).map_err(|e| e.to_string())?;
+    let mut overrides = args.set.clone();
+    overrides.extend(args.solver.map(|b| format!("--solver {b}")));
+    overrides.push("live".into());
+    let dir = args
+        .out
+        .unwrap_or_else(|| default_folder(&format!("{}-live", loaded.spec.name), &args.set));
+    stop_on_ctrl_c();
+    let options = crate::live::LiveOptions {
+        run: RunOptions {
+            backend: args.solver,
+            out: Some(&dir),
+            overrides,
+            no_replay: args.no_replay,
+            ..RunOptions::default()
+        },
+        viewer: crate::viewer::ViewerOptions {
+            host: args.host,
+            port: args.port,
+            ..Default::default()
+        },
+        speed: args.speed,
+        duration: args.duration.map(|d| d.as_secs_f64()),
+        stop: &STOP,
+    };
+    let mut announced = Ok(());
+    let output = crate::live::run(
+        &loaded,
+        registry,
+        options,
+        |viewer| {
+            if let Some(w) = viewer.warning() {
+                eprintln!("warning: {w}");
+            }
+            announced = writeln!(
+                out,
+                "live: open {} (Ctrl-C ends the run and writes its outputs)",
+                viewer.url()
+            )
+            .and_then(|()| out.flush());
+        },
+        &mut std::io::stderr(),
+    )
+    .map_err(|e| e.to_string())?;
+    announced.map_err(io)?;
+    print_summary(out, &output, &dir).map_err(io)?;
     Ok(Outcome::of(&[&output.summary]))
 }
 

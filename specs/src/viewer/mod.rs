@@ -114,7 +114,7 @@ pub struct Viewer {
     warning: Option<String>,
     frames: watch::Sender<Arc<Frame>>,
     inbox: Receiver<Request>,
-    refusals: Receiver<String>,
+    reports: Receiver<String>,
     shared: Arc<Shared>,
     stop: Option<oneshot::Sender<()>>,
     thread: Option<std::thread::JoinHandle<()>>,
@@ -215,7 +215,7 @@ impl Viewer {
         };
         let (frames, receiver) = watch::channel(Arc::new(Frame::default()));
         let (inbox_tx, inbox) = sync_channel(server::INBOX);
-        let (refusals_tx, refusals) = sync_channel(server::INBOX);
+        let (reports_tx, reports) = sync_channel(server::INBOX);
         let page = PAGE
             .replace("{{title}}", &html_escape(&options.title))
             .replace("/*{{scene}}*/", SCENE_SCRIPT)
@@ -225,7 +225,7 @@ impl Viewer {
             hello: serde_json::to_string(&hello)?,
             frames: receiver,
             inbox: inbox_tx,
-            refusals: refusals_tx,
+            reports: reports_tx,
             check,
             clients: Default::default(),
         });
@@ -259,7 +259,7 @@ impl Viewer {
             warning,
             frames,
             inbox,
-            refusals,
+            reports,
             shared,
             stop: Some(stop),
             thread: Some(thread),
@@ -312,14 +312,16 @@ impl Viewer {
         self.inbox.try_iter().collect()
     }
 
-    /// What was refused since the last call (a malformed message, an
-    /// unknown task, a number out of range), and why.
-    pub fn refusals(&mut self) -> Vec<String> {
-        let refused: Vec<String> = self.refusals.try_iter().collect();
-        if let Some(last) = refused.last() {
-            self.notice = Some(format!("refused: {last}"));
+    /// What the viewer refused (a malformed message, an unknown task, a
+    /// number out of range: `refused a message: …`) or saw go wrong (a
+    /// page's connection ended uncleanly, a message too long) since the
+    /// last call.
+    pub fn reports(&mut self) -> Vec<String> {
+        let reports: Vec<String> = self.reports.try_iter().collect();
+        if let Some(last) = reports.last() {
+            self.notice = Some(last.clone());
         }
-        refused
+        reports
     }
 
     /// Applies every request since the last call that changes the

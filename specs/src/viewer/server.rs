@@ -31,8 +31,8 @@ pub struct Shared {
     pub frames: watch::Receiver<Arc<Frame>>,
     /// Checked requests, for the controller's thread.
     pub inbox: SyncSender<Request>,
-    /// What was refused, and why, for the controller's thread to report.
-    pub refusals: SyncSender<String>,
+    /// What was refused or went wrong, for the controller's thread to report.
+    pub reports: SyncSender<String>,
     /// The names requests may use.
     pub check: Check,
     /// Pages connected now.
@@ -40,10 +40,15 @@ pub struct Shared {
 }
 
 impl Shared {
+    /// Reports a refused message; returns why, for the page.
     fn refuse(&self, why: String) -> String {
-        // A full log drops the report, never blocks a page's task.
-        let _ = self.refusals.try_send(why.clone());
+        self.report(format!("refused a message: {why}"));
         why
+    }
+
+    fn report(&self, what: String) {
+        // A full log drops the report, never blocks a page's task.
+        let _ = self.reports.try_send(what);
     }
 }
 
@@ -108,7 +113,7 @@ async fn page_task(socket: WebSocket, shared: Arc<Shared>) {
                         }
                         Some(Ok(_)) => continue, // ping, pong: answered by the library
                         Some(Err(e)) => {
-                            shared.refuse(format!("a page's connection dropped: {e}"));
+                            shared.report(format!("a page's connection ended: {e}"));
                             break;
                         }
                         None => break,
