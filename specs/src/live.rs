@@ -115,10 +115,10 @@ pub fn run(
                 continue;
             }
             match request {
-                Request::Pause => pacer.clock.paused = true,
-                Request::Resume => pacer.clock.paused = false,
+                Request::Pause {} => pacer.clock.paused = true,
+                Request::Resume {} => pacer.clock.paused = false,
                 Request::Speed { value } => pacer.clock.speed = value,
-                Request::Reset => {
+                Request::Reset {} => {
                     // The old run's folder goes before the new one takes its place.
                     drop(simulation);
                     simulation = fresh()?;

@@ -53,11 +53,11 @@ pub enum Request {
         to: String,
     },
     /// Stop the clock (the robot holds still).
-    Pause,
+    Pause {},
     /// Start the clock again.
-    Resume,
+    Resume {},
     /// Start the run again from the spec's initial state.
-    Reset,
+    Reset {},
     /// Run at `value` times real time.
     Speed {
         /// The factor, within [`SPEEDS`].
@@ -220,7 +220,7 @@ impl Check {
                     SPEEDS.0, SPEEDS.1
                 ));
             }
-            Request::Pause | Request::Resume | Request::Reset | Request::Speed { .. }
+            Request::Pause {} | Request::Resume {} | Request::Reset {} | Request::Speed { .. }
                 if !self.clock =>
             {
                 return Err("this viewer's loop keeps its own clock".into());
@@ -254,7 +254,7 @@ mod tests {
                 position: [0.4, 0.1, 0.3]
             })
         );
-        assert_eq!(c.parse(r#"{"type":"pause"}"#), Ok(Request::Pause));
+        assert_eq!(c.parse(r#"{"type":"pause"}"#), Ok(Request::Pause {}));
         assert_eq!(
             c.parse(r#"{"type":"weight","task":"arm/posture","value":0.5}"#),
             Ok(Request::Weight {

@@ -361,7 +361,7 @@ impl Viewer {
             Request::Weight { task, value } => controller.set_weight(target(task)?, *value)?,
             Request::Gain { task, value } => controller.set_gain(target(task)?, *value)?,
             Request::Phase { to } => controller.request_transition(to)?,
-            Request::Pause | Request::Resume | Request::Reset | Request::Speed { .. } => {}
+            Request::Pause {} | Request::Resume {} | Request::Reset {} | Request::Speed { .. } => {}
         }
         Ok(())
     }
