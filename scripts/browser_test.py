@@ -32,7 +32,7 @@ BACKGROUND = (0xFB, 0xFB, 0xFA)  # the scene canvas's background (replay.js)
 class Browser:
     """One headless Chromium driven over its debugging pipe."""
 
-    def __init__(self, profile):
+    def __init__(self, profile, isolate=True):
         to_chrome_r, self.to_chrome = os.pipe()
         self.from_chrome, from_chrome_w = os.pipe()
         # Move the child's ends above 4, then dup them onto 3 and 4 in the child.
@@ -54,7 +54,12 @@ class Browser:
             "--host-resolver-rules=MAP * ~NOTFOUND", "--proxy-server=http://127.0.0.1:9",
             "--remote-debugging-pipe", "--window-size=%d,%d" % (WIDTH, HEIGHT), "about:blank",
         ]
-        if os.geteuid() == 0 and shutil.which("unshare") and \
+        if not isolate:
+            # A page served on loopback (the live viewer) is reached directly;
+            # every other name still resolves nowhere.
+            args[args.index("--host-resolver-rules=MAP * ~NOTFOUND")] = \
+                "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1"
+        if isolate and os.geteuid() == 0 and shutil.which("unshare") and \
                 subprocess.run(["unshare", "--net", "true"], capture_output=True).returncode == 0:
             args = ["unshare", "--net"] + args  # no network at all, loopback down
             self.isolated = True

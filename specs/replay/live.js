@@ -120,6 +120,15 @@
     warn.textContent = f.failed ? "this tick failed: the robot is stopped" : (f.notice || "");
     $("pause").textContent = f.paused ? "resume" : "pause";
     if (f.phase && document.activeElement !== phaseSelect) phaseSelect.value = f.phase;
+    // The sliders show what the controller holds (another page may set it).
+    hello.tasks.forEach((task, i) => {
+      for (const [what, value] of [["weight", f.weights[i]], ["gain", f.gains[i]]]) {
+        const input = $(what + "-" + i);
+        if (!input || value == null || document.activeElement === input || !(value > 0)) continue;
+        input.value = String(Math.log10(value));
+        input.nextSibling.textContent = value.toPrecision(3);
+      }
+    });
     render();
   }
 
@@ -139,9 +148,17 @@
       const colour = view.TOOL_COLOURS[(i + hello.tools.length) % view.TOOL_COLOURS.length];
       draw.point(p, 9, latest.held[i] || (dragging && dragging.index === i) ? colour : colour + "55");
       draw.point(p, 4, "#fff");
-      draw.label(p, name, colour);
     });
   }
+
+  // For the browser test: a target ring's place on the page, the last frame.
+  window.qpLive.ring = (i) => {
+    const p = targetAt(i);
+    if (!p || !view) return null;
+    const s = view.screen(p), r = canvas.getBoundingClientRect();
+    return [r.left + s[0], r.top + s[1]];
+  };
+  window.qpLive.latest = () => latest;
 
   function render() {
     if (!view || !D.t.length) return;
@@ -173,7 +190,9 @@
     const now = performance.now();
     if (!force && now - dragging.sent < 50) return;
     dragging.sent = now;
-    send({ type: "target", task: hello.targets[dragging.index], position: dragging.at });
+    const message = { type: "target", task: hello.targets[dragging.index], position: dragging.at };
+    status.dropped = message;
+    send(message);
   }
 
   canvas.addEventListener("pointermove", (e) => {

@@ -133,8 +133,12 @@ pub struct Viewer {
     period: Duration,
     published: Option<Instant>,
     clock: ClockState,
-    notice: Option<String>,
+    /// The last notice and when it was given: shown for [`NOTICE`].
+    notice: Option<(String, Instant)>,
 }
+
+/// How long a notice stays on the page.
+const NOTICE: Duration = Duration::from_secs(6);
 
 impl Viewer {
     /// Starts serving the page for `controller`'s robot and tasks.
@@ -304,7 +308,7 @@ impl Viewer {
 
     /// Shows `text` on the page (a refusal, a failed tick).
     pub fn notify(&mut self, text: impl Into<String>) {
-        self.notice = Some(text.into());
+        self.notice = Some((text.into(), Instant::now()));
     }
 
     /// The requests checked since the last call, in order.
@@ -319,7 +323,7 @@ impl Viewer {
     pub fn reports(&mut self) -> Vec<String> {
         let reports: Vec<String> = self.reports.try_iter().collect();
         if let Some(last) = reports.last() {
-            self.notice = Some(last.clone());
+            self.notify(last.clone());
         }
         reports
     }
@@ -338,7 +342,7 @@ impl Viewer {
             .map(|r| {
                 let outcome = self.apply(controller, &r);
                 if let Err(e) = &outcome {
-                    self.notice = Some(format!("refused: {e}"));
+                    self.notify(format!("refused: {e}"));
                 }
                 (r, outcome)
             })
@@ -442,7 +446,11 @@ impl Viewer {
             paused: self.clock.paused,
             speed: self.clock.speed,
             clients: self.clients(),
-            notice: self.notice.clone(),
+            notice: self
+                .notice
+                .as_ref()
+                .filter(|(_, at)| at.elapsed() < NOTICE)
+                .map(|(text, _)| text.clone()),
         };
         self.frames.send_replace(Arc::new(frame));
         Ok(())
