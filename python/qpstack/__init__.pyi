@@ -123,6 +123,26 @@ class Controller:
     @property
     def backend(self) -> str: ...
 
+class Viewer:
+    """The live page of ``controller`` on ``host:port`` (0: a free port), as ``qpstack
+    live`` serves it: ``update(q)`` after each tick draws the robot and applies what was
+    done in the page since (targets dropped or released, weights, gains, phases);
+    ``targets()`` gives the targets dropped since its last call. A host other than
+    127.0.0.1 warns (RuntimeWarning)."""
+
+    def __init__(
+        self, controller: Controller, port: int = 0, host: str = "127.0.0.1", title: str = "qpstack"
+    ) -> None: ...
+    @property
+    def url(self) -> str: ...
+    @property
+    def clients(self) -> int: ...
+    def update(self, q: ArrayLike) -> None:
+        """Draw the robot at ``q`` with the last tick's residuals; never waits for a page
+        (at most 60 frames a second). Raises ValueError (shape), ControllerError (NaN)."""
+    def targets(self) -> Dict[str, FloatArray]:
+        """``{"stage/task": position}`` of the targets dropped since the last call."""
+
 def run(
     spec: Union[Path, SpecDict],
     out: Optional[Path] = None,

@@ -31,6 +31,7 @@ use task::{Failure, Shared};
 mod description;
 mod spec;
 mod task;
+mod viewer;
 
 create_exception!(
     qpstack,
@@ -336,6 +337,8 @@ struct Controller {
     handles: HashMap<String, TaskHandle>,
     /// Where its Python tasks leave their failures.
     shared: Arc<Shared>,
+    /// The last tick, for a viewer to show its residuals.
+    last: Option<qpstack_specs::controller::Tick>,
 }
 
 impl Controller {
@@ -353,6 +356,7 @@ impl Controller {
             inner: Mutex::new(inner),
             handles: HashMap::new(),
             shared,
+            last: None,
         })
     }
 }
@@ -425,6 +429,7 @@ impl Controller {
             _ => None,
         };
         self.shared.clear();
+        self.last = None;
         let tick = inner
             .step(&q, t, wrench.as_ref())
             .map_err(|e| match self.shared.take() {
@@ -468,6 +473,7 @@ impl Controller {
             .phase
             .and_then(|i| inner.program()?.phases().nth(i).map(String::from));
         out.set_item("phase", phase)?;
+        self.last = Some(tick);
         Ok(out)
     }
 
@@ -957,6 +963,7 @@ fn _qpstack(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(spec_dict, m)?)?;
     m.add_function(wrap_pyfunction!(description::robot_description, m)?)?;
     m.add_class::<task::TaskContext>()?;
+    m.add_class::<viewer::Viewer>()?;
     m.add("QpstackError", py.get_type::<QpstackError>())?;
     m.add("SpecError", py.get_type::<SpecError>())?;
     m.add("ControllerError", py.get_type::<ControllerError>())?;
