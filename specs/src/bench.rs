@@ -5,8 +5,8 @@
 use crate::controller::{Controller, Tick};
 use crate::load::LoadedSpec;
 use crate::registry::Registry;
-use crate::runner::percentiles;
 use crate::scenario::Scenario;
+use crate::summary::percentiles;
 use qpstack_core::numeric::{nan_max, objective_gap, NanAmax};
 use qpstack_solvers::Backend;
 use serde::Serialize;

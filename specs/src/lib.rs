@@ -52,9 +52,9 @@ pub mod ros2;
 pub mod runner;
 #[cfg(feature = "cli")]
 pub mod scenario;
+pub mod scene;
 #[cfg(feature = "cli")]
 pub mod simulation;
-pub mod skeleton;
 pub mod spec;
 #[cfg(feature = "cli")]
 pub mod summary;

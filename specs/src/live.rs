@@ -8,9 +8,10 @@
 //! does, with the targets as they were set.
 
 use crate::load::LoadedSpec;
+use crate::output::RunError;
 use crate::registry::Registry;
-use crate::runner::{RunError, RunOptions, RunOutput};
 use crate::simulation::Simulation;
+use crate::simulation::{RunOptions, RunOutput};
 use crate::viewer::{ClockState, Request, Viewer, ViewerError, ViewerOptions};
 use std::io::Write;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -152,5 +153,5 @@ pub fn run(
         let c = simulation.controller();
         viewer.update(c, c.world().state.q().as_slice(), simulation.last_tick())?;
     }
-    Ok(simulation.finish()?)
+    Ok(crate::runner::conclude(simulation)?)
 }

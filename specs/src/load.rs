@@ -58,6 +58,26 @@ pub struct LoadedSpec {
 }
 
 impl LoadedSpec {
+    /// Each of `names` (of `what`s) once; the second of a pair is located.
+    pub(crate) fn each_once<'a>(
+        &self,
+        what: &str,
+        names: impl Iterator<Item = &'a String>,
+    ) -> Result<(), SpecError> {
+        let names: Vec<&String> = names.collect();
+        for (i, n) in names.iter().enumerate() {
+            if names[..i].contains(n) {
+                return Err(self.error_at(
+                    &format!("\"{n}\""),
+                    1,
+                    format!("two {what}s are called `{n}`"),
+                    Some(format!("give each {what} its own name")),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// The folder relative paths in the spec resolve against.
     pub fn dir(&self) -> &Path {
         self.path.parent().unwrap_or(Path::new("."))

@@ -16,7 +16,8 @@
 //! of its overrides, so it never overwrites the plain run's outputs (its
 //! `summary.json` lists the overrides).
 
-use crate::runner::RunError;
+use crate::load::SpecError;
+use crate::motion::MotionError;
 use std::fs::{File, OpenOptions, TryLockError};
 use std::path::{Path, PathBuf};
 
@@ -62,13 +63,6 @@ struct Lock {
 impl Drop for Lock {
     fn drop(&mut self) {
         let _ = std::fs::remove_file(&self.path);
-    }
-}
-
-fn output_error(what: &Path, e: impl std::fmt::Display) -> RunError {
-    RunError::Output {
-        what: what.display().to_string(),
-        reason: e.to_string(),
     }
 }
 
@@ -287,4 +281,44 @@ mod tests {
         assert!(beside.join("summary.json").is_file() && beside.join(MARKER).is_file());
         let _ = std::fs::remove_dir_all(&dir);
     }
+}
+
+/// Why a run could not complete.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The spec is wrong.
+    #[error("{0}")]
+    Spec(#[from] SpecError),
+    /// The backend asked for is not built in.
+    #[error("{0}")]
+    Backend(#[from] crate::controller::ControllerError),
+    /// The motion measures could not take the command in.
+    #[error("{0}")]
+    Motion(#[from] MotionError),
+    /// The measured states to replay could not be read.
+    #[error("{0}")]
+    States(String),
+    /// An output could not be written.
+    #[error("cannot write {what}: {reason}")]
+    Output {
+        /// Which output.
+        what: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// An output that could not be written, and why.
+pub(crate) fn output_error(what: &Path, e: impl std::fmt::Display) -> RunError {
+    RunError::Output {
+        what: what.display().to_string(),
+        reason: e.to_string(),
+    }
+}
+
+/// Writes `text` to `path` through a temporary file in the same folder.
+pub fn write_atomically(path: &Path, text: &str) -> Result<(), RunError> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, text).map_err(|e| output_error(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| output_error(path, e))
 }

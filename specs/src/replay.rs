@@ -14,16 +14,13 @@
 //! tick and the last; the page says so when it decimates); positions are
 //! kept to 0.1 mm.
 
-use crate::controller::Controller;
-use crate::load::{LoadedSpec, SpecError};
-use crate::resolve::link_in;
-use crate::runner::{RunError, RunOutput};
-use crate::skeleton::{html_escape, scaled, Geometry, Skeleton};
-use crate::spec::{FrameSpec, TaskKind};
-use qpstack_core::{KinematicState, KinematicTree, LinkId};
+use crate::output::{write_atomically, RunError};
+pub use crate::scene::Scene;
+use crate::scene::{html_escape, scaled, Skeleton};
+use crate::simulation::RunOutput;
+use qpstack_core::KinematicState;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
 /// The most frames a page holds: a 20 s run at 200 Hz is shown at 50 Hz.
 pub const MAX_FRAMES: usize = 1000;
@@ -32,107 +29,7 @@ const TEMPLATE: &str = include_str!("../replay/replay.html");
 const SCRIPT: &str = include_str!("../replay/replay.js");
 const SCENE: &str = include_str!("../replay/scene.js");
 
-pub use crate::skeleton::{HeightLimit, Obstacle, POSITION_SCALE};
-
-/// What the replay draws besides the time series: the robot's tree, which
-/// columns hold its joints, and the spec's geometry.
-#[derive(Debug, Clone)]
-pub struct Scene {
-    tree: Arc<KinematicTree>,
-    /// The time series column of each tree variable, in variable order.
-    q_columns: Vec<String>,
-    /// The grasp's grippers (the table is drawn between them).
-    grasp: Option<(LinkId, LinkId)>,
-    /// Frames whose paths are drawn: `(label, link)`.
-    tools: Vec<(String, LinkId)>,
-    obstacles: Vec<Obstacle>,
-    heights: Vec<HeightLimit>,
-}
-
-impl Scene {
-    /// The scene of `loaded`'s spec for its controller `controller`.
-    pub fn new(loaded: &LoadedSpec, controller: &Controller) -> Result<Self, SpecError> {
-        let world = controller.world();
-        let tree = world.state.tree().clone();
-        let q_columns = world
-            .robot_columns()
-            .map(|c| format!("q/{}", world.column_name(c)))
-            .collect();
-        let spec = &loaded.spec;
-        let grasp = match &spec.grasp {
-            Some(g) => Some((
-                link_in(loaded, &tree, &g.left)?,
-                link_in(loaded, &tree, &g.right)?,
-            )),
-            None => None,
-        };
-        let mut tools: Vec<(String, LinkId)> = Vec::new();
-        let mut add = |label: &str, link: LinkId| {
-            if !tools.iter().any(|(_, l)| *l == link) {
-                tools.push((label.to_string(), link));
-            }
-            // A link of the tree; its index is its place among the frames.
-            link.0
-        };
-        if let (Some((l, r)), Some(g)) = (grasp, &spec.grasp) {
-            add(&g.left, l);
-            add(&g.right, r);
-        }
-        let (mut obstacles, mut heights) = (Vec::new(), Vec::new());
-        for stage in &spec.stages {
-            for task in &stage.tasks {
-                match &task.kind {
-                    TaskKind::Track {
-                        frame: FrameSpec::Link(name),
-                        ..
-                    } => {
-                        add(name, link_in(loaded, &tree, name)?);
-                    }
-                    TaskKind::Obstacle {
-                        frame,
-                        position,
-                        radius,
-                        planar,
-                    } => obstacles.push(Obstacle {
-                        name: task.name.clone(),
-                        position: *position,
-                        radius: *radius,
-                        planar: *planar,
-                        frame: link_in(loaded, &tree, frame)?.0,
-                    }),
-                    TaskKind::Height {
-                        frame: FrameSpec::Link(name),
-                        max,
-                        reference: None,
-                    } => heights.push(HeightLimit {
-                        name: task.name.clone(),
-                        max: *max,
-                        frame: add(name, link_in(loaded, &tree, name)?),
-                    }),
-                    _ => {}
-                }
-            }
-        }
-        Ok(Self {
-            tree,
-            q_columns,
-            grasp,
-            tools,
-            obstacles,
-            heights,
-        })
-    }
-
-    /// What the scene adds to the robot, for the live page.
-    pub fn geometry(&self) -> Geometry {
-        Geometry {
-            grasp: self.grasp.map(|(l, r)| [l, r]),
-            tools: self.tools.clone(),
-            obstacles: self.obstacles.clone(),
-            heights: self.heights.clone(),
-        }
-    }
-}
+pub use crate::scene::{HeightLimit, Obstacle, POSITION_SCALE};
 
 /// The data a page embeds (`<script type="application/json" id="replay-data">`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -369,6 +266,6 @@ pub fn write(dir: &Path, output: &RunOutput) -> Result<PathBuf, RunError> {
     };
     let data = data(output).map_err(|e| fail(e.to_string()))?;
     let html = page(&data).map_err(|e| fail(e.to_string()))?;
-    crate::runner::write_atomically(&path, &html)?;
+    write_atomically(&path, &html)?;
     Ok(path)
 }

@@ -1,12 +1,15 @@
 //! What a spec's `scenario` simulates: the tick rate, the duration, and the
 //! external wrench `h^v(t)` (sinusoids — the paper's 6-D waves —, steps,
 //! ramps and measured CSV files, summed). Only `run`, `compare` and `bench`
-//! need one; a controller does not.
+//! need one; a controller does not. And the measured states a run may be
+//! fed instead of its integrated command ([`States`], `run --states`).
 
 use crate::load::{LoadedSpec, SpecError};
+use crate::output::RunError;
 use crate::spec::{ScenarioSpec, WrenchSpec};
 use qpstack_core::spatial::Wrench;
 use std::f64::consts::PI;
+use std::path::Path;
 
 /// The most ticks a scenario may have (10⁷: 14 h at 200 Hz); `check` and
 /// `run` refuse more with the number.
@@ -228,3 +231,63 @@ fn read_csv(loaded: &LoadedSpec, path: &str) -> Result<Vec<(f64, Wrench)>, SpecE
 
 /// The header of a CSV of measured wrenches.
 const WRENCH_HEADER: [&str; 7] = ["t", "fx", "fy", "fz", "tx", "ty", "tz"];
+
+/// Measured states to replay: per tick, the time and the robot's joint
+/// positions, read from the `t` and `q/<joint>` columns of a run's
+/// `timeseries.csv` ([`States::read`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct States {
+    /// Each tick's time (s).
+    pub t: Vec<f64>,
+    /// Each tick's joint positions, in the controller's `q` order.
+    pub q: Vec<Vec<f64>>,
+}
+
+impl States {
+    /// The states in `path` for the joints `joints` (in `q` order).
+    pub fn read(path: &Path, joints: &[String]) -> Result<Self, RunError> {
+        let bad = |e: String| RunError::States(format!("{}: {e}", path.display()));
+        let mut reader = csv::Reader::from_path(path).map_err(|e| bad(e.to_string()))?;
+        let head = reader.headers().map_err(|e| bad(e.to_string()))?.clone();
+        let column = |name: &str| {
+            head.iter().position(|h| h == name).ok_or_else(|| {
+                bad(format!(
+                    "no column `{name}` (a run's timeseries.csv has one)"
+                ))
+            })
+        };
+        let t_at = column("t")?;
+        let q_at: Vec<usize> = joints
+            .iter()
+            .map(|j| column(&format!("q/{j}")))
+            .collect::<Result<_, _>>()?;
+        let mut states = Self {
+            t: Vec::new(),
+            q: Vec::new(),
+        };
+        for (row, record) in reader.records().enumerate() {
+            let record = record.map_err(|e| bad(e.to_string()))?;
+            let number = |i: usize| {
+                record
+                    .get(i)
+                    .and_then(|v| v.parse::<f64>().ok())
+                    .filter(|v| v.is_finite())
+                    .ok_or_else(|| {
+                        bad(format!(
+                            "line {}: `{}` is not a finite number",
+                            row + 2,
+                            &head[i]
+                        ))
+                    })
+            };
+            states.t.push(number(t_at)?);
+            states
+                .q
+                .push(q_at.iter().map(|&i| number(i)).collect::<Result<_, _>>()?);
+        }
+        if states.t.is_empty() {
+            return Err(bad("no ticks".into()));
+        }
+        Ok(states)
+    }
+}

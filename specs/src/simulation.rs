@@ -14,20 +14,63 @@ use crate::controller::{Controller, ControllerError, Tick};
 use crate::load::LoadedSpec;
 use crate::motion::{MeteredJoint, MotionMeter};
 use crate::output::RunFolder;
+use crate::output::{output_error, RunError};
 use crate::record::{RecordedTask, Recorder, Sample, Timeseries};
 use crate::registry::Registry;
-use crate::replay::Scene;
 use crate::resolve::grasp_in;
-use crate::runner::{output_error, write_outputs, RunError, RunOptions, RunOutput};
-use crate::scenario::Scenario;
+use crate::scenario::{Scenario, States};
+use crate::scene::Scene;
 use crate::summary::{
     Accumulator, ClosedLoopError, ConstraintEnd, MeanMax, PerArm, ProgramCourse, Summary, TickTimes,
 };
 use nalgebra::DVector;
 use qpstack_core::numeric::nan_max;
 use qpstack_core::Grasp;
+use qpstack_solvers::Backend;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+/// How to run a spec; `RunOptions::default()` runs it as written, in memory only.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions<'a> {
+    /// A backend instead of the spec's.
+    pub backend: Option<Backend>,
+    /// Write the outputs into this folder (made fresh, moved into place at the end).
+    pub out: Option<&'a Path>,
+    /// Show a progress bar.
+    pub progress: bool,
+    /// When this turns true the run stops at the end of the tick.
+    pub stop: Option<&'a AtomicBool>,
+    /// The overrides the spec was loaded with, recorded in the summary.
+    pub overrides: Vec<String>,
+    /// Leave out `replay.html` (`run --no-replay`).
+    pub no_replay: bool,
+    /// Feed the controller these measured states instead of integrating
+    /// its command (`run --states`): each tick's time and joint positions.
+    pub states: Option<&'a States>,
+}
+
+/// What a run produced.
+pub struct RunOutput {
+    /// The summary (also in `summary.json`).
+    pub summary: Summary,
+    /// The time series kept in memory (every tick in `timeseries.csv`).
+    pub series: Timeseries,
+    /// The tasks recorded, in column order.
+    pub tasks: Vec<RecordedTask>,
+    /// Every robot variable `(name, soft lower, soft upper, velocity
+    /// limit)`, for the joint plots; a limit it does not have is infinite.
+    pub limits: Vec<(String, f64, f64, f64)>,
+    /// Whether the spec has a grasp (the paper's figures apply).
+    pub grasp: bool,
+    /// The figures written (their file stems), once the outputs are.
+    pub figures: Vec<&'static str>,
+    /// Where the outputs are, once written.
+    pub folder: Option<PathBuf>,
+    /// What the replay draws: the robot's tree and the spec's geometry.
+    pub scene: crate::scene::Scene,
+}
 
 /// The CSV file written as the run goes.
 struct Stream {
@@ -327,8 +370,9 @@ impl<'a> Simulation<'a> {
         Ok(())
     }
 
-    /// Ends the loop: the summary, and the outputs written when asked for.
-    pub fn finish(mut self) -> Result<RunOutput, RunError> {
+    /// Ends the loop: what it produced, and the folder its outputs go to
+    /// when asked for ([`crate::runner::conclude`] writes them there).
+    pub fn finish(mut self) -> Result<(RunOutput, Option<RunFolder>), RunError> {
         if let Some(s) = self.stream.take() {
             s.finish()?;
         }
@@ -346,7 +390,7 @@ impl<'a> Simulation<'a> {
                 (world.column_name(i), lo, hi, world.limits(i).velocity)
             })
             .collect();
-        let mut output = RunOutput {
+        let output = RunOutput {
             summary,
             series: self.series,
             tasks: self.tasks,
@@ -356,11 +400,12 @@ impl<'a> Simulation<'a> {
             folder: None,
             scene: self.scene,
         };
-        if let Some(f) = self.folder.take() {
-            output.figures = write_outputs(f.path(), &output, !self.options.no_replay)?;
-            output.folder = Some(f.commit()?);
-        }
-        Ok(output)
+        Ok((output, self.folder.take()))
+    }
+
+    /// Whether the outputs include `replay.html`.
+    pub fn replay(&self) -> bool {
+        !self.options.no_replay
     }
 
     /// `summary.json` of the ticks run so far.

@@ -90,12 +90,8 @@ fn build_loaded(loaded: &LoadedSpec, registry: &Registry) -> Result<Built, SpecE
             ));
         }
     }
-    once(
-        loaded,
-        "virtual chain",
-        spec.virtual_chains.iter().map(|c| &c.name),
-    )?;
-    once(loaded, "stage", spec.stages.iter().map(|s| &s.name))?;
+    loaded.each_once("virtual chain", spec.virtual_chains.iter().map(|c| &c.name))?;
+    loaded.each_once("stage", spec.stages.iter().map(|s| &s.name))?;
     let mut chains = Vec::new();
     let mut follows = Vec::new();
     for c in &spec.virtual_chains {
@@ -132,8 +128,7 @@ fn build_loaded(loaded: &LoadedSpec, registry: &Registry) -> Result<Built, SpecE
         .collect();
     let (bodies, world_bodies) = collision_bodies(loaded, &tree)?;
     let c = &spec.collision;
-    once(
-        loaded,
+    loaded.each_once(
         "body",
         c.bodies
             .iter()
@@ -261,26 +256,6 @@ fn strings_in<'a>(value: &'a serde_json::Value, out: &mut std::collections::BTre
         }
         _ => {}
     }
-}
-
-/// Each of `names` (of `what`s) once; the second of a pair is located.
-pub(crate) fn once<'a>(
-    loaded: &LoadedSpec,
-    what: &str,
-    names: impl Iterator<Item = &'a String>,
-) -> Result<(), SpecError> {
-    let names: Vec<&String> = names.collect();
-    for (i, n) in names.iter().enumerate() {
-        if names[..i].contains(n) {
-            return Err(loaded.error_at(
-                &format!("\"{n}\""),
-                1,
-                format!("two {what}s are called `{n}`"),
-                Some(format!("give each {what} its own name")),
-            ));
-        }
-    }
-    Ok(())
 }
 
 pub(super) fn finite(loaded: &LoadedSpec, what: &str, v: f64) -> Result<(), SpecError> {

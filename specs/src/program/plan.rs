@@ -18,7 +18,7 @@ pub(crate) fn plan(res: &Resolver, stages: &[Stage]) -> Result<Option<Program>, 
     if phases.is_empty() {
         return Ok(None);
     }
-    crate::build::once(loaded, "phase", phases.iter().map(|p| &p.name))?;
+    loaded.each_once("phase", phases.iter().map(|p| &p.name))?;
     let names: Vec<&str> = phases.iter().map(|p| p.name.as_str()).collect();
     let tasks = Tasks { loaded, stages };
     // Every task a phase switches, weighs or tunes; only soft tasks switch or weigh.

@@ -4,7 +4,7 @@
 //! before anything reaches the controller; a message that fails is refused
 //! with its reason.
 
-use crate::skeleton::{HeightLimit, Obstacle};
+use crate::scene::{HeightLimit, Obstacle};
 use serde::{Deserialize, Serialize};
 
 /// The most bytes a message from a page may have.

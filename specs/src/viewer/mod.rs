@@ -34,7 +34,7 @@ mod server;
 pub use message::{Frame, Hello, Request, TaskInfo, MAX_MESSAGE, MAX_REACH, SPEEDS};
 
 use crate::controller::{Controller, ControllerError, TaskHandle, Tick};
-use crate::skeleton::{html_escape, scaled, Geometry, Skeleton};
+use crate::scene::{html_escape, scaled, Geometry, Skeleton};
 use message::Check;
 use qpstack_core::KinematicState;
 use server::Shared;
@@ -190,7 +190,7 @@ impl Viewer {
             obstacles: g
                 .obstacles
                 .iter()
-                .map(|o| crate::skeleton::Obstacle {
+                .map(|o| crate::scene::Obstacle {
                     frame: skeleton.index(o.frame),
                     ..o.clone()
                 })
@@ -198,7 +198,7 @@ impl Viewer {
             heights: g
                 .heights
                 .iter()
-                .map(|h| crate::skeleton::HeightLimit {
+                .map(|h| crate::scene::HeightLimit {
                     frame: skeleton.index(h.frame),
                     ..h.clone()
                 })

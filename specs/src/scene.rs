@@ -1,11 +1,16 @@
-//! The robot as the replay and live pages draw it: a stick figure of the
+//! What the replay and live pages draw. The robot: a stick figure of the
 //! tree's links, each from its nearest drawn ancestor. Drawn are the root,
 //! the frames a page names (tools, obstacles' and heights' frames) and every
 //! link away from its parent's origin at the first configuration: fixed
 //! frames stacked on one origin add nothing to a stick figure.
 
-use qpstack_core::{KinematicState, LinkId};
+use crate::controller::Controller;
+use crate::load::{LoadedSpec, SpecError};
+use crate::resolve::link_in;
+use crate::spec::{FrameSpec, TaskKind};
+use qpstack_core::{KinematicState, KinematicTree, LinkId};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// Positions go to the pages as integers in units of 0.1 mm.
 pub const POSITION_SCALE: f64 = 1e4;
@@ -157,4 +162,104 @@ pub(crate) fn html_escape(s: &str) -> String {
         .replace('<', "&lt;")
         .replace('>', "&gt;")
         .replace('"', "&quot;")
+}
+
+/// What the replay draws besides the time series: the robot's tree, which
+/// columns hold its joints, and the spec's geometry.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    pub(crate) tree: Arc<KinematicTree>,
+    /// The time series column of each tree variable, in variable order.
+    pub(crate) q_columns: Vec<String>,
+    /// The grasp's grippers (the table is drawn between them).
+    pub(crate) grasp: Option<(LinkId, LinkId)>,
+    /// Frames whose paths are drawn: `(label, link)`.
+    pub(crate) tools: Vec<(String, LinkId)>,
+    pub(crate) obstacles: Vec<Obstacle>,
+    pub(crate) heights: Vec<HeightLimit>,
+}
+
+impl Scene {
+    /// The scene of `loaded`'s spec for its controller `controller`.
+    pub fn new(loaded: &LoadedSpec, controller: &Controller) -> Result<Self, SpecError> {
+        let world = controller.world();
+        let tree = world.state.tree().clone();
+        let q_columns = world
+            .robot_columns()
+            .map(|c| format!("q/{}", world.column_name(c)))
+            .collect();
+        let spec = &loaded.spec;
+        let grasp = match &spec.grasp {
+            Some(g) => Some((
+                link_in(loaded, &tree, &g.left)?,
+                link_in(loaded, &tree, &g.right)?,
+            )),
+            None => None,
+        };
+        let mut tools: Vec<(String, LinkId)> = Vec::new();
+        let mut add = |label: &str, link: LinkId| {
+            if !tools.iter().any(|(_, l)| *l == link) {
+                tools.push((label.to_string(), link));
+            }
+            // A link of the tree; its index is its place among the frames.
+            link.0
+        };
+        if let (Some((l, r)), Some(g)) = (grasp, &spec.grasp) {
+            add(&g.left, l);
+            add(&g.right, r);
+        }
+        let (mut obstacles, mut heights) = (Vec::new(), Vec::new());
+        for stage in &spec.stages {
+            for task in &stage.tasks {
+                match &task.kind {
+                    TaskKind::Track {
+                        frame: FrameSpec::Link(name),
+                        ..
+                    } => {
+                        add(name, link_in(loaded, &tree, name)?);
+                    }
+                    TaskKind::Obstacle {
+                        frame,
+                        position,
+                        radius,
+                        planar,
+                    } => obstacles.push(Obstacle {
+                        name: task.name.clone(),
+                        position: *position,
+                        radius: *radius,
+                        planar: *planar,
+                        frame: link_in(loaded, &tree, frame)?.0,
+                    }),
+                    TaskKind::Height {
+                        frame: FrameSpec::Link(name),
+                        max,
+                        reference: None,
+                    } => heights.push(HeightLimit {
+                        name: task.name.clone(),
+                        max: *max,
+                        frame: add(name, link_in(loaded, &tree, name)?),
+                    }),
+                    _ => {}
+                }
+            }
+        }
+        Ok(Self {
+            tree,
+            q_columns,
+            grasp,
+            tools,
+            obstacles,
+            heights,
+        })
+    }
+
+    /// What the scene adds to the robot, for the live page.
+    pub fn geometry(&self) -> Geometry {
+        Geometry {
+            grasp: self.grasp.map(|(l, r)| [l, r]),
+            tools: self.tools.clone(),
+            obstacles: self.obstacles.clone(),
+            heights: self.heights.clone(),
+        }
+    }
 }
