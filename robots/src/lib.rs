@@ -19,12 +19,16 @@ pub mod synthetic;
 pub mod ur5e;
 pub mod urdf;
 pub mod urdf_collision;
+#[cfg(feature = "meshes")]
+pub mod visual;
 
 pub use collision::{pr2_collision_bodies, ur5e_collision_bodies};
 pub use pr2::{pr2, pr2_with, PR2_GRIPPERS, PR2_TORSO, PR2_TORSO_HEIGHT, PR2_URDF};
 pub use ur5e::{ur5e, ur5e_options, ur5e_with, UR5E_JOINTS, UR5E_TOOL, UR5E_URDF};
 pub use urdf::{load_urdf, parse_urdf, UrdfError, UrdfOptions};
 pub use urdf_collision::{load_urdf_collision, parse_urdf_collision, UrdfCollision};
+#[cfg(feature = "meshes")]
+pub use visual::{load_urdf_visuals, UrdfVisuals, VisualMesh};
 
 use qpstack_core::KinematicTree;
 

@@ -30,7 +30,7 @@
     hello = h;
     D = {
       links: h.links, parents: h.parents, grasp: h.grasp, tools: h.tools,
-      obstacles: h.obstacles, heights: h.heights, t: [], positions: [],
+      obstacles: h.obstacles, heights: h.heights, solids: h.solids, poses: [], t: [], positions: [],
       targets: h.targets.map((name) => [name, []]),
       series: h.series.map((name) => [name, []]),
     };
@@ -103,11 +103,13 @@
     latest = f;
     D.t.push(f.t);
     D.positions.push(f.positions);
+    D.poses.push(f.poses);
     D.targets.forEach((entry, i) => entry[1].push(f.targets[i]));
     D.series.forEach((entry, i) => entry[1].push(f.series[i]));
     if (D.t.length > WINDOW) {
       D.t.shift();
       D.positions.shift();
+      D.poses.shift();
       D.targets.forEach((entry) => entry[1].shift());
       D.series.forEach((entry) => entry[1].shift());
     }

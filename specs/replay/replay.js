@@ -52,6 +52,12 @@
   const hz = D.dt > 0 ? 1 / D.dt : 0;
   info.textContent = D.ticks + " ticks at " + hz.toFixed(0) + " Hz" +
     (D.step > 1 ? "; decimated: 1 tick in " + D.step + " is shown (" + (hz / D.step).toFixed(1) + " frames per second of run)" : "; every tick shown");
+  if ((D.not_drawn || []).length) {
+    const skipped = document.createElement("span");
+    skipped.textContent = "; " + D.not_drawn.length + " of the URDF's visuals not drawn";
+    skipped.title = D.not_drawn.join("\n");
+    info.appendChild(skipped);
+  }
   const warn = document.getElementById("warn");
   const failedTicks = D.failed.filter((x) => x).length;
 

@@ -105,6 +105,70 @@ window.QpScene = function (scene, D, opts) {
     return pts;
   }
 
+  // ---- solids: collision shapes, world bodies, visual meshes ----
+  const QSCALE = 1e4; // quaternions are integers scaled by 1e4
+  const COLOURS = { robot: [138, 155, 176], obstacle: [214, 39, 40], marker: [44, 160, 44], visual: [184, 188, 196] };
+  const ALPHA = { robot: 1, obstacle: 0.45, marker: 0.45, visual: 1 };
+  const LIGHT = unit([0.35, 0.5, 0.8]);
+  const rotate = (q, v) => {
+    const u = [q[1], q[2], q[3]], w = q[0];
+    const t = mul(cross(u, v), 2);
+    return add(add(v, mul(t, w)), cross(u, t));
+  };
+  const qmul = (a, b) => [
+    a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+    a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+    a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+    a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
+  ];
+  const poseOf = (a, k) => ({
+    t: [a[k] / SCALE, a[k + 1] / SCALE, a[k + 2] / SCALE],
+    q: [a[k + 3] / QSCALE, a[k + 4] / QSCALE, a[k + 5] / QSCALE, a[k + 6] / QSCALE],
+  });
+  const compose = (a, b) => ({ t: add(a.t, rotate(a.q, b.t)), q: qmul(a.q, b.q) });
+  const apply = (g, v) => add(g.t, rotate(g.q, v));
+  const shade = (rgb, alpha, n) => {
+    const k = 0.55 + 0.45 * Math.abs(dot(n, LIGHT));
+    return "rgba(" + rgb.map((c) => Math.round(c * k)).join(",") + "," + alpha + ")";
+  };
+  const rgba = (rgb, alpha, k) => "rgba(" + rgb.map((c) => Math.round(Math.min(255, c * k))).join(",") + "," + alpha + ")";
+  const BOX_FACES = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]];
+
+  // With the URDF's meshes drawn, the collision shapes are a faint overlay.
+  if ((D.solids || []).some((s) => s.role === "visual")) ALPHA.robot = 0.25;
+
+  function solids(f) {
+    if (!D.solids || !D.solids.length) return;
+    const poses = D.poses && D.poses[f];
+    for (const s of D.solids) {
+      const own = poseOf(s.pose, 0);
+      const g = s.carrier === null ? own : (poses ? compose(poseOf(poses, 7 * s.carrier), own) : null);
+      if (!g) continue;
+      const rgb = COLOURS[s.role] || COLOURS.robot, alpha = ALPHA[s.role] || 1;
+      const sh = s.shape;
+      if (sh.sphere) {
+        prims.push({ k: 5, pts: [apply(g, sh.sphere.centre)], r: sh.sphere.radius, fill: rgba(rgb, alpha, 1), light: rgba(rgb, alpha, 1.35) });
+      } else if (sh.capsule) {
+        prims.push({ k: 4, pts: [apply(g, sh.capsule.a), apply(g, sh.capsule.b)], r: sh.capsule.radius,
+          fill: rgba(rgb, alpha, 0.9), light: rgba(rgb, alpha, 1.15) });
+      } else if (sh.box) {
+        const h = sh.box.half_extents, corners = [];
+        for (let c = 0; c < 8; c++) corners.push(apply(g, [c & 4 ? h[0] : -h[0], c & 2 ? h[1] : -h[1], c & 1 ? h[2] : -h[2]]));
+        for (const face of BOX_FACES) facet(face.map((i) => corners[i]), rgb, alpha);
+      } else if (sh.mesh) {
+        const v = sh.mesh.vertices, t = sh.mesh.triangles;
+        const at = (i) => apply(g, [v[3 * i] / SCALE, v[3 * i + 1] / SCALE, v[3 * i + 2] / SCALE]);
+        for (let i = 0; i + 2 < t.length; i += 3) facet([at(t[i]), at(t[i + 1]), at(t[i + 2])], rgb, alpha);
+      }
+    }
+  }
+
+  // A flat face, shaded by its normal, drawn only when it faces the eye.
+  function facet(pts, rgb, alpha) {
+    const n = unit(cross(sub(pts[1], pts[0]), sub(pts[2], pts[0])));
+    prims.push({ k: 6, pts, n, fill: shade(rgb, alpha, n) });
+  }
+
   const TOOL_COLOURS = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#17becf"];
 
   function build(f) {
@@ -190,11 +254,13 @@ window.QpScene = function (scene, D, opts) {
       poly([a, b, add(b, mul(w, depth)), add(a, mul(w, depth))], "rgba(140,86,75,0.35)", "rgba(110,60,50,0.9)");
       seg(a, b, "#6e3c32", 4);
     }
-    // The robot: each drawn link from its parent's origin.
+    solids(f);
+    // The robot: each drawn link from its parent's origin (thin over solids).
+    const bone = D.solids && D.solids.length ? 1.5 : 4;
     for (let i = 0; i < nLinks; i++) {
       const p = D.parents[i];
       if (p === null) continue;
-      seg(pos(f, p), pos(f, i), "#3a3f47", 4);
+      seg(pos(f, p), pos(f, i), "#3a3f47", bone);
     }
     for (let i = 0; i < nLinks; i++) point(pos(f, i), 2.5, "#111");
     if (opts.decorate) opts.decorate(f, { seg, point, poly, label, pos });
@@ -220,6 +286,7 @@ window.QpScene = function (scene, D, opts) {
     };
     const items = [];
     for (const q of prims) {
+      if (q.k === 6 && dot(q.n, sub(q.pts[0], eye)) > 0) continue; // a back face
       const s = q.pts.map(project);
       if (s.some((p) => p[2] < near)) continue;
       items.push({ q, s, depth: s.reduce((acc, p) => acc + p[2], 0) / s.length });
@@ -239,6 +306,30 @@ window.QpScene = function (scene, D, opts) {
         ctx.fillStyle = q.color;
         ctx.beginPath();
         ctx.arc(s[0][0], s[0][1], q.r * dpr, 0, 2 * Math.PI);
+        ctx.fill();
+      } else if (q.k === 4 || q.k === 5) {
+        // A capsule: a round-capped stroke as wide as it is, a highlight
+        // along it; a sphere: a disc with a highlight.
+        const z = s.reduce((acc, p) => acc + p[2], 0) / s.length;
+        const r = (q.r * focal) / z;
+        const a = s[0], b = s[s.length - 1];
+        ctx.strokeStyle = q.fill;
+        ctx.lineWidth = 2 * r;
+        ctx.beginPath();
+        ctx.moveTo(a[0], a[1]);
+        ctx.lineTo(b[0] + 0.01, b[1]);
+        ctx.stroke();
+        ctx.strokeStyle = q.light;
+        ctx.lineWidth = 0.55 * r;
+        ctx.beginPath();
+        ctx.moveTo(a[0] - 0.3 * r, a[1] - 0.3 * r);
+        ctx.lineTo(b[0] - 0.3 * r + 0.01, b[1] - 0.3 * r);
+        ctx.stroke();
+      } else if (q.k === 6) {
+        ctx.beginPath();
+        s.forEach((p, i) => (i ? ctx.lineTo(p[0], p[1]) : ctx.moveTo(p[0], p[1])));
+        ctx.closePath();
+        ctx.fillStyle = q.fill;
         ctx.fill();
       } else if (q.k === 2) {
         ctx.beginPath();

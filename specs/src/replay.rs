@@ -18,6 +18,7 @@ use crate::output::{write_atomically, RunError};
 pub use crate::scene::Scene;
 use crate::scene::{html_escape, scaled, Skeleton};
 use crate::simulation::RunOutput;
+use crate::solids::Solid;
 use qpstack_core::KinematicState;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -69,6 +70,16 @@ pub struct ReplayData {
     /// Tracking tasks' targets: the task and, per frame, its target's world
     /// position in units of 1 / [`POSITION_SCALE`] m (`None` on a failed tick).
     pub targets: Vec<(String, Vec<Option<[i64; 3]>>)>,
+    /// The robot and world as shaded solids (empty: a stick figure only).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub solids: Vec<Solid>,
+    /// The URDF's visuals left out of `solids`, and why.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub not_drawn: Vec<String>,
+    /// Per frame, the world pose of every solid's carrier (7 integers each,
+    /// see [`Solid::pose`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub poses: Vec<Vec<i64>>,
     /// A program's phases (empty without one).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub phases: Vec<String>,
@@ -140,11 +151,17 @@ pub fn data(output: &RunOutput) -> Result<ReplayData, ReplayError> {
     let skeleton = Skeleton::new(&state, &scene.geometry().named());
     let at = |i: usize| skeleton.index(i);
     let mut positions = Vec::with_capacity(shown.len());
+    let mut poses = Vec::new();
     for &k in &shown {
         state.update(&q_at(k)).map_err(|e| kinematics(k, e))?;
         let mut frame = Vec::with_capacity(3 * skeleton.names().len());
         skeleton.positions_into(&state, &mut frame);
         positions.push(frame);
+        if !scene.solids.solids().is_empty() {
+            let mut carried = Vec::new();
+            scene.solids.poses_into(&state, &mut carried);
+            poses.push(carried);
+        }
     }
     let wanted = |c: &str| {
         c.ends_with("/residual")
@@ -200,6 +217,9 @@ pub fn data(output: &RunOutput) -> Result<ReplayData, ReplayError> {
         .as_ref()
         .map_or_else(Vec::new, |p| p.phases.clone());
     Ok(ReplayData {
+        solids: scene.solids.solids().to_vec(),
+        not_drawn: scene.not_drawn.clone(),
+        poses,
         phases,
         phase,
         spec: output.summary.spec.clone(),

@@ -7,6 +7,7 @@
 use crate::controller::Controller;
 use crate::load::{LoadedSpec, SpecError};
 use crate::resolve::link_in;
+use crate::solids::{Placed, Role, Solids};
 use crate::spec::{FrameSpec, TaskKind};
 use qpstack_core::{KinematicState, KinematicTree, LinkId};
 use serde::{Deserialize, Serialize};
@@ -142,6 +143,8 @@ pub struct Geometry {
     pub obstacles: Vec<Obstacle>,
     /// Height limits.
     pub heights: Vec<HeightLimit>,
+    /// The robot and world as shaded solids.
+    pub solids: Solids,
 }
 
 impl Geometry {
@@ -177,6 +180,10 @@ pub struct Scene {
     pub(crate) tools: Vec<(String, LinkId)>,
     pub(crate) obstacles: Vec<Obstacle>,
     pub(crate) heights: Vec<HeightLimit>,
+    /// The robot and world as shaded solids.
+    pub(crate) solids: Solids,
+    /// The URDF's visuals left out of the solids, and why.
+    pub(crate) not_drawn: Vec<String>,
 }
 
 impl Scene {
@@ -243,6 +250,8 @@ impl Scene {
                 }
             }
         }
+        let (placed, not_drawn) = solids_of(loaded)?;
+        let solids = Solids::new(&tree, &placed);
         Ok(Self {
             tree,
             q_columns,
@@ -250,6 +259,8 @@ impl Scene {
             tools,
             obstacles,
             heights,
+            solids,
+            not_drawn,
         })
     }
 
@@ -260,6 +271,52 @@ impl Scene {
             tools: self.tools.clone(),
             obstacles: self.obstacles.clone(),
             heights: self.heights.clone(),
+            solids: self.solids.clone(),
         }
     }
+}
+
+/// The most triangles of visual meshes a page carries (about 1.5 MB of
+/// page); meshes past it are left out and listed.
+pub const MAX_TRIANGLES: usize = 60_000;
+
+/// The solids of `loaded`'s robot and world — the robot's collision bodies
+/// (a shipped model's capsules when the spec gives it none, so the robot is
+/// drawn as it is), the world's bodies where they start, the URDF's visual
+/// meshes — and the visuals left out, with why.
+fn solids_of(loaded: &LoadedSpec) -> Result<(Vec<Placed>, Vec<String>), SpecError> {
+    let d = crate::description::describe(loaded)?;
+    let mut robot = d.robot_bodies;
+    if robot.is_empty() {
+        robot = match loaded.spec.robot.model.as_deref() {
+            Some("pr2") => qpstack_robots::pr2_collision_bodies(&d.tree).unwrap_or_default(),
+            Some("ur5e") => qpstack_robots::ur5e_collision_bodies(&d.tree).unwrap_or_default(),
+            _ => Vec::new(),
+        };
+    }
+    let world = d.world_bodies.iter().map(|w| {
+        let role = if w.kept_out {
+            Role::Obstacle
+        } else {
+            Role::Marker
+        };
+        Placed::body(&w.body, role)
+    });
+    let mut placed: Vec<Placed> = robot
+        .iter()
+        .map(|b| Placed::body(b, Role::Robot))
+        .chain(world)
+        .collect();
+    let mut not_drawn = Vec::new();
+    #[cfg(feature = "meshes")]
+    if let Some(urdf) = &loaded.spec.robot.urdf {
+        match qpstack_robots::load_urdf_visuals(&loaded.resolve(urdf), &d.tree, MAX_TRIANGLES) {
+            Ok(v) => {
+                placed.extend(v.meshes.iter().map(Placed::mesh));
+                not_drawn = v.skipped;
+            }
+            Err(e) => not_drawn.push(format!("the URDF's visuals: {e}")),
+        }
+    }
+    Ok((placed, not_drawn))
 }

@@ -159,3 +159,130 @@ fn no_replay_skips_the_page() {
         .unwrap()
         .contains("replay.html in a browser"));
 }
+
+/// The world position of solid carrier `k` in `frame`, and its rotation
+/// as a unit quaternion `[w, x, y, z]`, as the page decodes them.
+fn carrier(data: &ReplayData, frame: usize, k: usize) -> ([f64; 3], [f64; 4]) {
+    let p = &data.poses[frame][7 * k..7 * k + 7];
+    let t = [0, 1, 2].map(|i| p[i] as f64 / POSITION_SCALE);
+    let q = [3, 4, 5, 6].map(|i| p[i] as f64 / qpstack_specs::solids::QUATERNION_SCALE);
+    (t, q)
+}
+
+#[test]
+fn the_robot_is_drawn_as_its_shapes_posed_where_the_time_series_puts_its_links() {
+    use qpstack_specs::solids::{Role, SolidShape};
+    let (out, data, _) = replay_of("ur5e_circle", 0.5);
+    // The spec lists no bodies: the shipped model's capsules are drawn.
+    assert!(!data.solids.is_empty());
+    assert!(data.solids.iter().all(|s| s.role == Role::Robot));
+    assert!(data
+        .solids
+        .iter()
+        .any(|s| matches!(s.shape, SolidShape::Capsule { .. })));
+    let carriers = 1 + data.solids.iter().filter_map(|s| s.carrier).max().unwrap();
+    assert_eq!(data.poses.len(), data.t.len());
+    assert!(data.poses.iter().all(|p| p.len() == 7 * carriers));
+    // Every carrier's decoded pose is its link's, from the recorded q, at
+    // the page's 0.1 mm and 1e-4 quaternion resolution.
+    let loaded = load("ur5e_circle", &[]);
+    let controller =
+        qpstack_specs::controller::Controller::from_spec(&loaded, &Registry::new()).unwrap();
+    let world = controller.world();
+    let tree = world.state.tree().clone();
+    let last = data.t.len() - 1;
+    let q: Vec<f64> = world
+        .robot_columns()
+        .map(|c| column(&out, &format!("q/{}", world.column_name(c)))[data.tick[last]])
+        .collect();
+    let state = qpstack_core::KinematicState::new(tree.clone(), &q).unwrap();
+    let mut matched = 0;
+    for link in (0..tree.links().len()).map(qpstack_core::LinkId) {
+        let pose = state.relative_pose(tree.root(), link);
+        for k in 0..carriers {
+            let (t, quat) = carrier(&data, last, k);
+            let close = (0..3).all(|i| (t[i] - pose.translation[i]).abs() < 1e-4);
+            let r = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                quat[0], quat[1], quat[2], quat[3],
+            ));
+            if close && r.to_rotation_matrix().angle_to(&pose.rotation) < 1e-3 {
+                matched += 1;
+            }
+        }
+    }
+    assert!(
+        matched >= carriers,
+        "{matched} of {carriers} carriers posed as a link"
+    );
+}
+
+#[test]
+fn a_urdf_s_visual_meshes_are_drawn_and_the_rest_listed() {
+    use qpstack_specs::solids::{Role, SolidShape};
+    let dir = scratch_dir("visual-meshes");
+    std::fs::write(
+        dir.join("arm.urdf"),
+        r#"<robot name="arm">
+  <link name="base"><visual><geometry><box size="0.4 0.2 0.1"/></geometry></visual></link>
+  <link name="arm">
+    <visual><origin xyz="0.25 0 0"/><geometry><mesh filename="arm.stl" scale="0.5 0.5 0.5"/></geometry></visual>
+    <visual><geometry><mesh filename="hand.dae"/></geometry></visual>
+  </link>
+  <joint name="j" type="revolute"><parent link="base"/><child link="arm"/><origin xyz="0 0 0.3"/>
+    <axis xyz="0 0 1"/><limit lower="-1" upper="1" velocity="2" effort="1"/></joint>
+</robot>"#,
+    )
+    .unwrap();
+    std::fs::write(
+        dir.join("arm.stl"),
+        "solid a\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\nendloop\nendfacet\nendsolid a\n",
+    )
+    .unwrap();
+    std::fs::write(
+        dir.join("arm.ron"),
+        r#"Spec(name: "arm", robot: (urdf: "arm.urdf"), groups: {"arm": ["j"]},
+  stages: [(name: "s", variables: ["arm"],
+    tasks: [(name: "hold", kind: Posture(), weight: 1.0)])],
+  scenario: (rate: 100, duration: 0.05))"#,
+    )
+    .unwrap();
+    let loaded = qpstack_specs::load::load_spec(&dir.join("arm.ron"), &[]).unwrap();
+    let out_dir = dir.join("out");
+    run(
+        &loaded,
+        &Registry::new(),
+        &RunOptions {
+            out: Some(&out_dir),
+            ..RunOptions::default()
+        },
+    )
+    .unwrap();
+    let html = std::fs::read_to_string(out_dir.join("replay.html")).unwrap();
+    let data = parse_page(&html).unwrap();
+    let visual: Vec<_> = data
+        .solids
+        .iter()
+        .filter(|s| s.role == Role::Visual)
+        .collect();
+    assert_eq!(visual.len(), 2, "the box and the STL");
+    let SolidShape::Mesh {
+        vertices,
+        triangles,
+    } = &visual[1].shape
+    else {
+        panic!("the STL is a mesh")
+    };
+    assert_eq!(triangles.len(), 3);
+    // Scaled by 0.5, in 0.1 mm: the vertex (1, 0, 0) is 5000.
+    assert!(
+        vertices.chunks(3).any(|v| v == [5000, 0, 0]),
+        "{vertices:?}"
+    );
+    assert_eq!(visual[1].pose[0], 2500, "at its origin, 0.25 m along x");
+    assert_eq!(data.not_drawn.len(), 1);
+    assert!(
+        data.not_drawn[0].contains("hand.dae"),
+        "{:?}",
+        data.not_drawn
+    );
+}

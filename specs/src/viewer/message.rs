@@ -5,6 +5,7 @@
 //! with its reason.
 
 use crate::scene::{HeightLimit, Obstacle};
+use crate::solids::Solid;
 use serde::{Deserialize, Serialize};
 
 /// The most bytes a message from a page may have.
@@ -98,6 +99,8 @@ pub struct Hello {
     pub obstacles: Vec<Obstacle>,
     /// Height limits (`frame` indexes `links`).
     pub heights: Vec<HeightLimit>,
+    /// The robot and world as shaded solids.
+    pub solids: Vec<Solid>,
     /// Every task.
     pub tasks: Vec<TaskInfo>,
     /// The tasks whose targets each frame carries, in `Frame::targets` order.
@@ -123,6 +126,8 @@ pub struct Frame {
     pub tick: u64,
     /// Every drawn link's world position, `[x, y, z, …]` in 0.1 mm.
     pub positions: Vec<i64>,
+    /// Every solid carrier's world pose (7 integers each, see [`Solid::pose`]).
+    pub poses: Vec<i64>,
     /// Each of `Hello::targets`' world position in 0.1 mm (none: unknown).
     pub targets: Vec<Option<[i64; 3]>>,
     /// Which targets are held where they were dropped.

@@ -35,6 +35,7 @@ pub use message::{Frame, Hello, Request, TaskInfo, MAX_MESSAGE, MAX_REACH, SPEED
 
 use crate::controller::{Controller, ControllerError, TaskHandle, Tick};
 use crate::scene::{html_escape, scaled, Geometry, Skeleton};
+use crate::solids::Solids;
 use message::Check;
 use qpstack_core::KinematicState;
 use server::Shared;
@@ -119,6 +120,7 @@ pub struct Viewer {
     stop: Option<oneshot::Sender<()>>,
     thread: Option<std::thread::JoinHandle<()>>,
     skeleton: Skeleton,
+    solids: Solids,
     state: KinematicState,
     tasks: Vec<TaskHandle>,
     targets: Vec<TaskHandle>,
@@ -203,6 +205,7 @@ impl Viewer {
                     ..h.clone()
                 })
                 .collect(),
+            solids: g.solids.solids().to_vec(),
             tasks: tasks
                 .iter()
                 .map(|&h| TaskInfo {
@@ -268,6 +271,7 @@ impl Viewer {
             stop: Some(stop),
             thread: Some(thread),
             skeleton,
+            solids: options.geometry.solids.clone(),
             state,
             tasks,
             targets,
@@ -412,6 +416,8 @@ impl Viewer {
         self.state.update(q)?;
         let mut positions = Vec::with_capacity(3 * self.skeleton.names().len());
         self.skeleton.positions_into(&self.state, &mut positions);
+        let mut poses = Vec::new();
+        self.solids.poses_into(&self.state, &mut poses);
         let finite = |x: f64| x.is_finite().then_some(x);
         let mut series: Vec<Option<f64>> = self
             .tasks
@@ -427,6 +433,7 @@ impl Viewer {
             t: time,
             tick: self.ticks,
             positions,
+            poses,
             targets: self
                 .targets
                 .iter()
