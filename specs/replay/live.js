@@ -148,8 +148,8 @@
       const p = targetAt(i);
       if (!p) return;
       const colour = view.TOOL_COLOURS[(i + hello.tools.length) % view.TOOL_COLOURS.length];
-      draw.point(p, 9, latest.held[i] || (dragging && dragging.index === i) ? colour : colour + "55");
-      draw.point(p, 4, "#fff");
+      draw.handle(p, 9, latest.held[i] || (dragging && dragging.index === i) ? colour : colour + "88");
+      draw.handle(p, 4, "#fff");
     });
   }
 

@@ -91,6 +91,8 @@ window.QpScene = function (scene, D, opts) {
   const point = (p, r, color) => prims.push({ k: 1, pts: [p], r, color });
   const poly = (pts, fill, stroke) => prims.push({ k: 2, pts, fill, stroke });
   const label = (p, text, color) => prims.push({ k: 3, pts: [p], text, color });
+  // A point drawn over everything, whatever its depth (a handle to drag).
+  const handle = (p, r, color) => prims.push({ k: 1, pts: [p], r, color, top: true });
 
   function polyline(points, color, width) {
     for (let i = 1; i < points.length; i++) seg(points[i - 1], points[i], color, width);
@@ -263,7 +265,7 @@ window.QpScene = function (scene, D, opts) {
       seg(pos(f, p), pos(f, i), "#3a3f47", bone);
     }
     for (let i = 0; i < nLinks; i++) point(pos(f, i), 2.5, "#111");
-    if (opts.decorate) opts.decorate(f, { seg, point, poly, label, pos });
+    if (opts.decorate) opts.decorate(f, { seg, point, poly, label, pos, handle });
   }
 
   function draw(f) {
@@ -291,7 +293,7 @@ window.QpScene = function (scene, D, opts) {
       if (s.some((p) => p[2] < near)) continue;
       items.push({ q, s, depth: s.reduce((acc, p) => acc + p[2], 0) / s.length });
     }
-    items.sort((a, b) => b.depth - a.depth);
+    items.sort((a, b) => (a.q.top ? 1 : 0) - (b.q.top ? 1 : 0) || b.depth - a.depth);
     ctx.lineCap = "round";
     ctx.lineJoin = "round";
     for (const { q, s } of items) {
