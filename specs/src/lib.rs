@@ -55,7 +55,6 @@ pub mod scenario;
 pub mod scene;
 #[cfg(feature = "cli")]
 pub mod simulation;
-pub mod solids;
 pub mod spec;
 #[cfg(feature = "cli")]
 pub mod summary;

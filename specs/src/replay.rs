@@ -16,9 +16,9 @@
 
 use crate::output::{write_atomically, RunError};
 pub use crate::scene::Scene;
+use crate::scene::Solid;
 use crate::scene::{html_escape, scaled, Skeleton};
 use crate::simulation::RunOutput;
-use crate::solids::Solid;
 use qpstack_core::KinematicState;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

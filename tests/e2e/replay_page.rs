@@ -165,13 +165,13 @@ fn no_replay_skips_the_page() {
 fn carrier(data: &ReplayData, frame: usize, k: usize) -> ([f64; 3], [f64; 4]) {
     let p = &data.poses[frame][7 * k..7 * k + 7];
     let t = [0, 1, 2].map(|i| p[i] as f64 / POSITION_SCALE);
-    let q = [3, 4, 5, 6].map(|i| p[i] as f64 / qpstack_specs::solids::QUATERNION_SCALE);
+    let q = [3, 4, 5, 6].map(|i| p[i] as f64 / qpstack_specs::scene::QUATERNION_SCALE);
     (t, q)
 }
 
 #[test]
 fn the_robot_is_drawn_as_its_shapes_posed_where_the_time_series_puts_its_links() {
-    use qpstack_specs::solids::{Role, SolidShape};
+    use qpstack_specs::scene::{Role, SolidShape};
     let (out, data, _) = replay_of("ur5e_circle", 0.5);
     // The spec lists no bodies: the shipped model's capsules are drawn.
     assert!(!data.solids.is_empty());
@@ -218,7 +218,7 @@ fn the_robot_is_drawn_as_its_shapes_posed_where_the_time_series_puts_its_links()
 
 #[test]
 fn a_urdf_s_visual_meshes_are_drawn_and_the_rest_listed() {
-    use qpstack_specs::solids::{Role, SolidShape};
+    use qpstack_specs::scene::{Role, SolidShape};
     let dir = scratch_dir("visual-meshes");
     std::fs::write(
         dir.join("arm.urdf"),

@@ -4,13 +4,15 @@
 //! link away from its parent's origin at the first configuration: fixed
 //! frames stacked on one origin add nothing to a stick figure.
 
+mod solids;
 #[cfg(feature = "cli")]
 mod spec;
+
+pub use solids::{Placed, Role, Solid, SolidShape, Solids, QUATERNION_SCALE};
 
 #[cfg(feature = "cli")]
 pub use spec::{Scene, MAX_TRIANGLES};
 
-use crate::solids::Solids;
 use qpstack_core::{KinematicState, LinkId};
 use serde::{Deserialize, Serialize};
 

@@ -2,11 +2,10 @@
 //! hold its joints, and what the spec adds to it — the grasp, the tracked
 //! frames, obstacles, height limits and the solids.
 
-use super::{Geometry, HeightLimit, Obstacle};
+use super::{Geometry, HeightLimit, Obstacle, Placed, Role, Solids};
 use crate::controller::Controller;
 use crate::load::{LoadedSpec, SpecError};
 use crate::resolve::link_in;
-use crate::solids::{Placed, Role, Solids};
 use crate::spec::{FrameSpec, TaskKind};
 use qpstack_core::{KinematicTree, LinkId};
 use std::sync::Arc;

@@ -4,8 +4,8 @@
 //! before anything reaches the controller; a message that fails is refused
 //! with its reason.
 
+use crate::scene::Solid;
 use crate::scene::{HeightLimit, Obstacle};
-use crate::solids::Solid;
 use serde::{Deserialize, Serialize};
 
 /// The most bytes a message from a page may have.

@@ -34,8 +34,8 @@ mod server;
 pub use message::{Frame, Hello, Request, TaskInfo, MAX_MESSAGE, MAX_REACH, SPEEDS};
 
 use crate::controller::{Controller, ControllerError, TaskHandle, Tick};
+use crate::scene::Solids;
 use crate::scene::{html_escape, scaled, Geometry, Skeleton};
-use crate::solids::Solids;
 use message::Check;
 use qpstack_core::KinematicState;
 use server::Shared;

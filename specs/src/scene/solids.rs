@@ -117,7 +117,7 @@ impl Placed {
 impl Placed {
     /// A URDF's visual mesh as a solid.
     pub fn mesh(mesh: &qpstack_robots::VisualMesh) -> Self {
-        let scaled = |x: f32| crate::scene::scaled(f64::from(x)) as i32;
+        let scaled = |x: f32| super::scaled(f64::from(x)) as i32;
         Self {
             link: mesh.link,
             offset: mesh.offset,
@@ -184,6 +184,6 @@ fn pose_ints(pose: &Pose) -> [i64; 7] {
     let t = pose.translation;
     let q = nalgebra::UnitQuaternion::from_rotation_matrix(&pose.rotation);
     let s = |x: f64| (x * QUATERNION_SCALE).round() as i64;
-    let p = crate::scene::scaled;
+    let p = super::scaled;
     [p(t.x), p(t.y), p(t.z), s(q.w), s(q.i), s(q.j), s(q.k)]
 }
