@@ -68,5 +68,40 @@ fn ticks(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, ticks);
+/// One `Viewer::update` that sends a frame (the tick's state drawn, its
+/// skeleton, solids' poses, targets and series), a page connected: the
+/// extra cost of the tick that publishes, once a frame period.
+fn frame(c: &mut Criterion) {
+    let mut controller = controller();
+    let options = ViewerOptions {
+        rate: 1000.0,
+        ..ViewerOptions::default()
+    };
+    let mut viewer = Viewer::serve(&controller, options).unwrap();
+    let reader = page(viewer.url());
+    let q = controller.initial_positions();
+    let tick = controller.step(q.as_slice(), 0.0, None).unwrap();
+    let mut group = c.benchmark_group("viewer");
+    group.sample_size(20);
+    group.bench_function("ur5e_circle_frame_sent", |b| {
+        b.iter_custom(|iters| {
+            let mut total = std::time::Duration::ZERO;
+            for _ in 0..iters {
+                // Past the frame period, so this update sends.
+                std::thread::sleep(std::time::Duration::from_micros(1100));
+                let start = std::time::Instant::now();
+                viewer
+                    .update(&controller, q.as_slice(), Some(&tick))
+                    .unwrap();
+                total += start.elapsed();
+            }
+            total
+        })
+    });
+    group.finish();
+    drop(viewer);
+    assert!(reader.join().unwrap() > 0);
+}
+
+criterion_group!(benches, ticks, frame);
 criterion_main!(benches);
