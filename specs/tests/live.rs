@@ -286,3 +286,64 @@ fn reqwest_free_get(url: &str) -> String {
 fn csv_reader(path: &std::path::Path) -> csv::Reader<std::fs::File> {
     csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
+
+#[test]
+fn the_page_pauses_resets_speeds_up_and_asks_for_a_phase() {
+    let out = std::env::temp_dir().join(format!("qpstack-live-clock-{}", std::process::id()));
+    let (mut child, url) = start("specs/ur5e_pick_place.ron", &out, &["--no-replay"]);
+    let mut a = connect(&url);
+    let scene = next(&mut a, "scene");
+    assert_eq!(scene["clock"], true);
+    assert_eq!(scene["phases"][0], "approach");
+    let frame_where = |a: &mut Socket, what: &str, ok: &dyn Fn(&serde_json::Value) -> bool| {
+        let deadline = Instant::now() + Duration::from_secs(20);
+        loop {
+            assert!(Instant::now() < deadline, "no frame where {what}");
+            let f = next(a, "frame");
+            if ok(&f) {
+                return f;
+            }
+        }
+    };
+    let t = |f: &serde_json::Value| f["t"].as_f64().unwrap_or(f64::NAN);
+    frame_where(&mut a, "t > 0.3", &|f| t(f) > 0.3);
+    // Paused: the clock stops.
+    send(&mut a, r#"{"type":"pause"}"#);
+    let paused = frame_where(&mut a, "paused", &|f| f["paused"] == true);
+    std::thread::sleep(Duration::from_millis(300));
+    let later = frame_where(&mut a, "paused", &|f| f["paused"] == true);
+    assert_eq!(t(&paused), t(&later), "a paused run holds its time");
+    // Resumed at 4×: the clock runs four times as fast as the wall's.
+    send(&mut a, r#"{"type":"speed","value":4}"#);
+    send(&mut a, r#"{"type":"resume"}"#);
+    let start = frame_where(&mut a, "running at 4×", &|f| {
+        f["paused"] == false && f["speed"] == 4.0
+    });
+    let wall = Instant::now();
+    let end = frame_where(&mut a, "a second of run time", &|f| t(f) > t(&start) + 1.0);
+    let rate = (t(&end) - t(&start)) / wall.elapsed().as_secs_f64();
+    assert!(rate > 2.0 && rate < 6.0, "{rate}× real time at speed 4");
+    // A phase asked for is entered, whatever the transitions say.
+    send(&mut a, r#"{"type":"phase","to":"carry"}"#);
+    frame_where(&mut a, "phase carry", &|f| f["phase"] == "carry");
+    // Reset: the run starts again, in the first phase.
+    let before = t(&next(&mut a, "frame"));
+    send(&mut a, r#"{"type":"reset"}"#);
+    let reset = frame_where(&mut a, "t back near 0", &|f| t(f) < 0.5 && t(f) < before);
+    assert_eq!(reset["phase"], "approach");
+    let status = interrupt(&mut child);
+    let mut said = String::new();
+    let _ = std::io::Read::read_to_string(child.stdout.as_mut().expect("stdout"), &mut said);
+    let _ = std::io::Read::read_to_string(child.stderr.as_mut().expect("stderr"), &mut said);
+    assert!(status.success(), "{status}: {said}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary"))
+            .expect("summary JSON");
+    // The outputs are those of the run since the reset.
+    let ticks = summary["ticks"].as_u64().unwrap_or(0) as f64 * 0.002;
+    assert!(
+        ticks < before + 5.0,
+        "{ticks} s recorded after a reset at {before} s"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}

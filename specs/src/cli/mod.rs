@@ -3,7 +3,8 @@
 //!
 //! Exit codes: 0 — done, every tick solved; 3 — `run`, `compare` or `bench`
 //! completed but some ticks failed, or the spec's program did not reach a
-//! final phase (the outputs are written and say which);
+//! final phase (the outputs are written and say which), or `live` ended
+//! after a failed tick or a failed program (Ctrl-C is how `live` ends);
 //! 130 — stopped by Ctrl-C at the end of a tick (what ran is written,
 //! `"complete": false`); 1 — an error (a bad spec, an unwritable folder, a
 //! failed `solve-qp`); 2 — bad usage.
@@ -65,6 +66,20 @@ impl Outcome {
             Outcome::Done
         }
     }
+
+    /// How a live run ended: the user ends it, so an unfinished program
+    /// is not a failure, a failed tick or a failed program is.
+    fn of_live(summary: &runner::Summary) -> Self {
+        let program_failed = summary
+            .program
+            .as_ref()
+            .is_some_and(|p| p.failure.is_some());
+        if summary.failed_ticks > 0 || program_failed {
+            Outcome::TicksFailed
+        } else {
+            Outcome::Done
+        }
+    }
 }
 
 /// Constraint-based control of robot motion: a task spec (a RON file) for
@@ -75,7 +90,8 @@ impl Outcome {
 /// `check` finds a spec's mistakes without running it; `compare` runs
 /// several specs (or backends) on one scenario; `bench` times the closed loop
 /// with each QP backend; `kinematics` prints a robot's frames and Jacobians;
-/// `solve-qp` solves one QP given as JSON; `ros2` (built with the `ros2`
+/// `solve-qp` solves one QP given as JSON; `live` runs a spec in real time
+/// with a page that draws the robot and moves its targets; `ros2` (built with the `ros2`
 /// feature) drives a robot as a ROS 2 node. The specs' fields are documented
 /// in specs/README.md.
 #[derive(Parser)]
@@ -566,7 +582,7 @@ fn live(args: LiveArgs, out: &mut dyn Write, registry: &Registry) -> Result<Outc
     .map_err(|e| e.to_string())?;
     announced.map_err(io)?;
     print_summary(out, &output, &dir).map_err(io)?;
-    Ok(Outcome::of(&[&output.summary]))
+    Ok(Outcome::of_live(&output.summary))
 }
 
 /// `qpstack ros2`: the node until Ctrl-C, then its report.
