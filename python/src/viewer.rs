@@ -3,7 +3,8 @@
 //! what was done in the page since (targets dropped or released, weights,
 //! gains, phases); `viewer.targets()` says which targets were dropped.
 
-use crate::{exclusive, vector, Controller, ControllerError};
+use crate::controller::{exclusive, Controller};
+use crate::{vector, ControllerError};
 use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;

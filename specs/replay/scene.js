@@ -327,21 +327,18 @@ window.QpScene = function (scene, D, opts) {
         ctx.moveTo(a[0] - 0.3 * r, a[1] - 0.3 * r);
         ctx.lineTo(b[0] - 0.3 * r + 0.01, b[1] - 0.3 * r);
         ctx.stroke();
-      } else if (q.k === 6) {
+      } else if (q.k === 2 || q.k === 6) {
+        // A polygon; a solid's facet (6) has no outline.
         ctx.beginPath();
         s.forEach((p, i) => (i ? ctx.lineTo(p[0], p[1]) : ctx.moveTo(p[0], p[1])));
         ctx.closePath();
         ctx.fillStyle = q.fill;
         ctx.fill();
-      } else if (q.k === 2) {
-        ctx.beginPath();
-        s.forEach((p, i) => (i ? ctx.lineTo(p[0], p[1]) : ctx.moveTo(p[0], p[1])));
-        ctx.closePath();
-        ctx.fillStyle = q.fill;
-        ctx.fill();
-        ctx.strokeStyle = q.stroke;
-        ctx.lineWidth = dpr;
-        ctx.stroke();
+        if (q.k === 2) {
+          ctx.strokeStyle = q.stroke;
+          ctx.lineWidth = dpr;
+          ctx.stroke();
+        }
       } else {
         ctx.fillStyle = q.color;
         ctx.font = 12 * dpr + "px system-ui, sans-serif";

@@ -215,12 +215,13 @@ enum Command {
     },
 }
 
-/// `qpstack run`'s arguments.
+/// What `run` and `live` share: the spec, where its outputs go, its backend
+/// and its overrides.
 #[derive(clap::Args)]
-struct RunArgs {
+struct SpecRun {
     /// The RON spec.
     spec: PathBuf,
-    /// Output folder (default: out/<spec name>).
+    /// Output folder (default: out/<spec name>; `live`: out/<spec name>-live).
     #[arg(long)]
     out: Option<PathBuf>,
     /// The QP backend, overriding the spec's.
@@ -232,6 +233,13 @@ struct RunArgs {
     /// Do not write replay.html.
     #[arg(long)]
     no_replay: bool,
+}
+
+/// `qpstack run`'s arguments.
+#[derive(clap::Args)]
+struct RunArgs {
+    #[command(flatten)]
+    run: SpecRun,
     /// Replay the measured states (`t`, `q/<joint>`) of another run's
     /// timeseries.csv instead of integrating the command: the same states
     /// into two builds (scripts/same-answers).
@@ -242,17 +250,8 @@ struct RunArgs {
 /// `qpstack live`'s arguments.
 #[derive(clap::Args)]
 struct LiveArgs {
-    /// The RON spec.
-    spec: PathBuf,
-    /// Output folder (default: out/<spec name>-live).
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// The QP backend, overriding the spec's.
-    #[arg(long, value_parser = backend)]
-    solver: Option<Backend>,
-    /// Override a spec value (repeatable).
-    #[arg(long = "set", value_name = "PATH=VALUE")]
-    set: Vec<String>,
+    #[command(flatten)]
+    run: SpecRun,
     /// The port to serve the page on (default: a free one).
     #[arg(long, default_value_t = 0)]
     port: u16,
@@ -266,9 +265,6 @@ struct LiveArgs {
     /// End after this many seconds of controller time (default: at Ctrl-C).
     #[arg(long, value_name = "SECONDS", value_parser = seconds)]
     duration: Option<std::time::Duration>,
-    /// Do not write replay.html.
-    #[arg(long)]
-    no_replay: bool,
 }
 
 /// A speed within the viewer's range.
@@ -491,11 +487,14 @@ fn read_config(path: &PathBuf) -> Result<HashMap<String, f64>, String> {
 fn run_spec(args: RunArgs, out: &mut dyn Write, registry: &Registry) -> Result<Outcome, String> {
     let io = |e: std::io::Error| e.to_string();
     let RunArgs {
-        spec,
-        out: dir,
-        solver,
-        set,
-        no_replay,
+        run:
+            SpecRun {
+                spec,
+                out: dir,
+                solver,
+                set,
+                no_replay,
+            },
         states,
     } = args;
     let loaded = load_spec(&spec, &set).map_err(|e| e.to_string())?;
@@ -536,20 +535,25 @@ fn run_spec(args: RunArgs, out: &mut dyn Write, registry: &Registry) -> Result<O
 /// duration, then its summary.
 fn live(args: LiveArgs, out: &mut dyn Write, registry: &Registry) -> Result<Outcome, String> {
     let io = |e: std::io::Error| e.to_string();
-    let loaded = load_spec(&args.spec, &args.set).map_err(|e| e.to_string())?;
-    let mut overrides = args.set.clone();
-    overrides.extend(args.solver.map(|b| format!("--solver {b}")));
+    let SpecRun {
+        spec,
+        out: dir,
+        solver,
+        set,
+        no_replay,
+    } = args.run;
+    let loaded = load_spec(&spec, &set).map_err(|e| e.to_string())?;
+    let mut overrides = set.clone();
+    overrides.extend(solver.map(|b| format!("--solver {b}")));
     overrides.push("live".into());
-    let dir = args
-        .out
-        .unwrap_or_else(|| default_folder(&format!("{}-live", loaded.spec.name), &args.set));
+    let dir = dir.unwrap_or_else(|| default_folder(&format!("{}-live", loaded.spec.name), &set));
     stop_on_ctrl_c();
     let options = crate::live::LiveOptions {
         run: RunOptions {
-            backend: args.solver,
+            backend: solver,
             out: Some(&dir),
             overrides,
-            no_replay: args.no_replay,
+            no_replay,
             ..RunOptions::default()
         },
         viewer: crate::viewer::ViewerOptions {
