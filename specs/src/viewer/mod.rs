@@ -35,7 +35,7 @@ pub use message::{Frame, Hello, Request, TaskInfo, MAX_MESSAGE, MAX_REACH, SPEED
 
 use crate::controller::{Controller, ControllerError, TaskHandle, Tick};
 use crate::scene::Solids;
-use crate::scene::{html_escape, scaled, Geometry, Skeleton};
+use crate::scene::{html_escape, scaled, Geometry, HeightLimit, Obstacle, Skeleton};
 use message::Check;
 use qpstack_core::KinematicState;
 use server::Shared;
@@ -169,57 +169,7 @@ impl Viewer {
                 .unwrap_or_default(),
             clock: options.clock,
         };
-        let mut series: Vec<String> = check
-            .tasks
-            .iter()
-            .map(|t| format!("{t}/residual"))
-            .collect();
-        series.extend(["motion/speed_ratio".into(), "motion/acceleration".into()]);
-        let g = &options.geometry;
-        let hello = Hello {
-            kind: "scene",
-            title: options.title.clone(),
-            links: skeleton.names().to_vec(),
-            parents: skeleton.parents().to_vec(),
-            grasp: g
-                .grasp
-                .map(|[l, r]| [skeleton.index(l.0), skeleton.index(r.0)]),
-            tools: g
-                .tools
-                .iter()
-                .map(|(n, l)| (n.clone(), skeleton.index(l.0)))
-                .collect(),
-            obstacles: g
-                .obstacles
-                .iter()
-                .map(|o| crate::scene::Obstacle {
-                    frame: skeleton.index(o.frame),
-                    ..o.clone()
-                })
-                .collect(),
-            heights: g
-                .heights
-                .iter()
-                .map(|h| crate::scene::HeightLimit {
-                    frame: skeleton.index(h.frame),
-                    ..h.clone()
-                })
-                .collect(),
-            solids: g.solids.solids().to_vec(),
-            tasks: tasks
-                .iter()
-                .map(|&h| TaskInfo {
-                    name: controller.task_name(h),
-                    weight: controller.weight(h),
-                    gain: controller.gain(h),
-                    target: targets.contains(&h),
-                })
-                .collect(),
-            targets: check.targets.clone(),
-            series,
-            phases: check.phases.clone(),
-            clock: options.clock,
-        };
+        let hello = hello(controller, &options, &skeleton, &check, &tasks, &targets);
         let (frames, receiver) = watch::channel(Arc::new(Frame::default()));
         let (inbox_tx, inbox) = sync_channel(server::INBOX);
         let (reports_tx, reports) = sync_channel(server::INBOX);
@@ -236,21 +186,7 @@ impl Viewer {
             check,
             clients: Default::default(),
         });
-        let runtime = tokio::runtime::Builder::new_current_thread()
-            .enable_io()
-            .enable_time()
-            .build()
-            .map_err(bind)?;
-        let (stop, stopped) = oneshot::channel();
-        let served = shared.clone();
-        let thread = std::thread::Builder::new()
-            .name("qpstack-viewer".into())
-            .spawn(move || {
-                // The server ends with the viewer; an error leaves the page
-                // unreachable and the controller as it was.
-                let _ = runtime.block_on(server::serve(listener, served, stopped));
-            })
-            .map_err(bind)?;
+        let (stop, thread) = server::start(listener, shared.clone()).map_err(bind)?;
         let warning = (!options.host.is_loopback()).then(|| {
             format!(
                 "the viewer listens on {local}, reachable from other machines: anyone who opens it can move the robot's targets"
@@ -489,6 +425,63 @@ impl Viewer {
             _ => self.last = Some((time, command.to_vec())),
         }
         [Some(ratio), acceleration]
+    }
+}
+
+/// The scene a page is sent as it connects.
+fn hello(
+    controller: &Controller,
+    options: &ViewerOptions,
+    skeleton: &Skeleton,
+    check: &Check,
+    tasks: &[TaskHandle],
+    targets: &[TaskHandle],
+) -> Hello {
+    let mut series: Vec<String> = check
+        .tasks
+        .iter()
+        .map(|t| format!("{t}/residual"))
+        .collect();
+    series.extend(["motion/speed_ratio".into(), "motion/acceleration".into()]);
+    let g = &options.geometry;
+    let at = |link: usize| skeleton.index(link);
+    Hello {
+        kind: "scene",
+        title: options.title.clone(),
+        links: skeleton.names().to_vec(),
+        parents: skeleton.parents().to_vec(),
+        grasp: g.grasp.map(|[l, r]| [at(l.0), at(r.0)]),
+        tools: g.tools.iter().map(|(n, l)| (n.clone(), at(l.0))).collect(),
+        obstacles: g
+            .obstacles
+            .iter()
+            .map(|o| Obstacle {
+                frame: at(o.frame),
+                ..o.clone()
+            })
+            .collect(),
+        heights: g
+            .heights
+            .iter()
+            .map(|h| HeightLimit {
+                frame: at(h.frame),
+                ..h.clone()
+            })
+            .collect(),
+        solids: g.solids.solids().to_vec(),
+        tasks: tasks
+            .iter()
+            .map(|&h| TaskInfo {
+                name: controller.task_name(h),
+                weight: controller.weight(h),
+                gain: controller.gain(h),
+                target: targets.contains(&h),
+            })
+            .collect(),
+        targets: check.targets.clone(),
+        series,
+        phases: check.phases.clone(),
+        clock: options.clock,
     }
 }
 

@@ -52,8 +52,32 @@ impl Shared {
     }
 }
 
+/// Serves `shared` on `listener` from a thread of its own, on a one-thread
+/// runtime, until the sender returned is used or dropped.
+pub fn start(
+    listener: std::net::TcpListener,
+    shared: Arc<Shared>,
+) -> std::io::Result<(
+    tokio::sync::oneshot::Sender<()>,
+    std::thread::JoinHandle<()>,
+)> {
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_io()
+        .enable_time()
+        .build()?;
+    let (stop, stopped) = tokio::sync::oneshot::channel();
+    let thread = std::thread::Builder::new()
+        .name("qpstack-viewer".into())
+        .spawn(move || {
+            // The server ends with the viewer; an error leaves the page
+            // unreachable and the controller as it was.
+            let _ = runtime.block_on(serve(listener, shared, stopped));
+        })?;
+    Ok((stop, thread))
+}
+
 /// Serves `shared` on `listener` until `stop` resolves.
-pub async fn serve(
+async fn serve(
     listener: std::net::TcpListener,
     shared: Arc<Shared>,
     stop: tokio::sync::oneshot::Receiver<()>,
