@@ -33,19 +33,21 @@
 //! with [`Stage::set_objective_level`] on (a level of its own below every
 //! task makes the tasks strictly more important than the objectives).
 
-use crate::constraint::ConstraintRule;
-use crate::qp::{QpError, QpProblem, QpSolution, QpSolver, QpStatus, SolveError};
-use crate::task::{Context, Objective, Task, TaskError};
+use crate::qp::{QpProblem, QpSolution, QpSolver, QpStatus};
+use crate::task::{Context, Objective, Task};
 use crate::world::{Variables, World};
 use nalgebra::{DMatrix, DVector};
-use thiserror::Error;
 
 pub mod acceleration;
+mod constraint;
+mod error;
 pub mod level;
 pub mod linearise;
 pub mod report;
 pub mod stack;
 
+pub use constraint::{check_name, Constraint};
+pub use error::StageError;
 pub use level::{Held, LevelQp, StageQp};
 pub use linearise::Linearised;
 pub use report::{StageResult, TaskReport};
@@ -54,179 +56,10 @@ pub use stack::{Stack, StackResult};
 use acceleration::Acceleration;
 use linearise::{ensure_len, linearise, Buffers};
 
-/// A task held to a rule at a priority level, under the name its reports,
-/// time series and summaries use.
-pub struct Constraint {
-    /// The name (unique within a stage).
-    pub name: String,
-    /// The task function.
-    pub task: Box<dyn Task>,
-    /// Relation, gain, margin, slack weight, feed-forward.
-    pub rule: ConstraintRule,
-    /// The desired value `γ_d` (length `task.dim()`).
-    pub desired: DVector<f64>,
-    /// Priority level: 0 is the highest.
-    pub level: usize,
-    /// How far a soft constraint is switched on, in `[0, 1]`:
-    /// [`Stage::set_activation`].
-    activation: f64,
-}
-
-impl Constraint {
-    /// `task ⋈ γ_d` under `rule`, at level 0, with the task's own desired
-    /// value ([`Task::desired`]).
-    pub fn new(name: &str, task: Box<dyn Task>, rule: ConstraintRule) -> Self {
-        let mut desired = DVector::zeros(task.dim());
-        task.desired(&mut desired);
-        Self {
-            name: name.to_string(),
-            task,
-            rule,
-            desired,
-            level: 0,
-            activation: 1.0,
-        }
-    }
-
-    /// The same constraint with desired value `desired`.
-    pub fn with_desired(mut self, desired: DVector<f64>) -> Result<Self, StageError> {
-        let found = if desired.len() != self.task.dim() {
-            Some(desired.len().to_string())
-        } else {
-            desired
-                .iter()
-                .find(|v| !v.is_finite())
-                .map(|v| format!("{v} among them"))
-        };
-        if let Some(found) = found {
-            return Err(StageError::Desired {
-                task: self.name.clone(),
-                expected: self.task.dim(),
-                found,
-            });
-        }
-        self.desired = desired;
-        Ok(self)
-    }
-
-    /// The same constraint at priority `level` (0 is the highest).
-    pub fn at_level(mut self, level: usize) -> Self {
-        self.level = level;
-        self
-    }
-
-    /// How far it is switched on ([`Stage::set_activation`]).
-    pub fn activation(&self) -> f64 {
-        self.activation
-    }
-}
-
 /// The largest magnitude of a task's value, gradient or time derivative:
 /// far beyond any physical task's, and small enough that the level's cost,
 /// squares times weights, stays finite.
 pub const LARGEST_ENTRY: f64 = 1e100;
-
-/// What went wrong in a stage.
-#[derive(Debug, Clone, PartialEq, Error)]
-pub enum StageError {
-    /// A task or objective failed to evaluate.
-    #[error("stage `{stage}`, `{task}`: {source}")]
-    Task {
-        /// The stage.
-        stage: String,
-        /// The task or objective.
-        task: String,
-        /// Why.
-        source: TaskError,
-    },
-    /// A task produced NaN or infinity.
-    #[error("stage `{stage}`, task `{task}`: its {what} is not finite")]
-    NonFinite {
-        /// The stage.
-        stage: String,
-        /// The task.
-        task: String,
-        /// Value, gradient or time derivative.
-        what: &'static str,
-    },
-    /// A task produced a number so large that the level's cost (its
-    /// squares, times the weights) would overflow.
-    #[error(
-        "stage `{stage}`, task `{task}`: its {what} has an entry of {value:e}, beyond the \
-         {LARGEST_ENTRY:e} a task may give (its square would overflow the QP)"
-    )]
-    TooLarge {
-        /// The stage.
-        stage: String,
-        /// The task.
-        task: String,
-        /// Value, gradient or time derivative.
-        what: &'static str,
-        /// The entry.
-        value: f64,
-    },
-    /// A desired value of the wrong length or not finite.
-    #[error("task `{task}`: desired value must be {expected} finite numbers, got {found}")]
-    Desired {
-        /// The task.
-        task: String,
-        /// Its dimension.
-        expected: usize,
-        /// What was given: how many numbers, or which is not finite.
-        found: String,
-    },
-    /// No constraint of the stage has this name.
-    #[error("stage `{stage}` has no task `{task}`")]
-    NoTask {
-        /// The stage.
-        stage: String,
-        /// The name asked for.
-        task: String,
-    },
-    /// Acceleration limits of the wrong length, negative or NaN, or a
-    /// period that is not a positive number.
-    #[error("stage `{stage}`: {reason}")]
-    Acceleration {
-        /// The stage.
-        stage: String,
-        /// What is wrong.
-        reason: String,
-    },
-    /// A damping that is negative, NaN or infinite.
-    #[error("stage `{stage}`: the damping must be a finite number ≥ 0, got {damping}")]
-    Damping {
-        /// The stage.
-        stage: String,
-        /// What was given.
-        damping: f64,
-    },
-    /// A variable listed twice, or a virtual chain that does not exist.
-    #[error("stage `{stage}`: {reason}")]
-    Layout {
-        /// The stage.
-        stage: String,
-        /// What is wrong.
-        reason: String,
-    },
-    /// The assembled QP is malformed (a bug in a task's numbers).
-    #[error("stage `{stage}`: {source}")]
-    Qp {
-        /// The stage.
-        stage: String,
-        /// Why.
-        source: QpError,
-    },
-    /// The backend failed; the error carries the QP.
-    #[error("stage `{stage}`, level {level}: {source}")]
-    Solve {
-        /// The stage.
-        stage: String,
-        /// The priority level being solved.
-        level: usize,
-        /// The backend's error.
-        source: SolveError,
-    },
-}
 
 /// The damping `λ²` of every priority level unless a stage sets its own
 /// ([`Stage::set_damping`]): `λ = 0.01`, in the units of the level's
@@ -264,26 +97,6 @@ struct Workspace {
     levels: Vec<LevelQp>,
     /// How many of `levels` the last tick wrote.
     written: usize,
-}
-
-/// Why `name` cannot name a stage or a task, if it cannot: the recorded
-/// columns are `stage/task/quantity`, so a `/` in a name would make two
-/// tasks one column (`x/y` + `z` and `x` + `y/z`), and a control character
-/// cannot be written into a figure or a CSV header.
-pub fn check_name(name: &str) -> Result<(), String> {
-    if name.is_empty() {
-        Err("a name cannot be empty".into())
-    } else if name.contains('/') {
-        Err(
-            "`/` separates a stage from its tasks in the recorded columns: use another \
-             character (`_`, `-`, `.`)"
-                .into(),
-        )
-    } else if name.chars().any(char::is_control) {
-        Err("a name cannot hold a control character".into())
-    } else {
-        Ok(())
-    }
 }
 
 impl Stage {
