@@ -43,6 +43,7 @@ mod constraint;
 mod error;
 pub mod level;
 pub mod linearise;
+mod null_space;
 pub mod report;
 pub mod stack;
 
