@@ -148,8 +148,9 @@ pub fn data(output: &RunOutput) -> Result<ReplayData, ReplayError> {
         vec![0.0; tree.dof()]
     };
     let mut state = KinematicState::new(tree.clone(), &q0).map_err(|e| kinematics(first, e))?;
-    let skeleton = Skeleton::new(&state, &scene.geometry().named());
-    let at = |i: usize| skeleton.index(i);
+    let geometry = scene.geometry();
+    let skeleton = Skeleton::new(&state, &geometry.named());
+    let drawn = geometry.on(&skeleton);
     let mut positions = Vec::with_capacity(shown.len());
     let mut poses = Vec::new();
     for &k in &shown {
@@ -231,28 +232,10 @@ pub fn data(output: &RunOutput) -> Result<ReplayData, ReplayError> {
         links: skeleton.names().to_vec(),
         parents: skeleton.parents().to_vec(),
         positions,
-        grasp: scene.grasp.map(|(l, r)| [at(l.0), at(r.0)]),
-        tools: scene
-            .tools
-            .iter()
-            .map(|(n, l)| (n.clone(), at(l.0)))
-            .collect(),
-        obstacles: scene
-            .obstacles
-            .iter()
-            .map(|o| Obstacle {
-                frame: at(o.frame),
-                ..o.clone()
-            })
-            .collect(),
-        heights: scene
-            .heights
-            .iter()
-            .map(|h| HeightLimit {
-                frame: at(h.frame),
-                ..h.clone()
-            })
-            .collect(),
+        grasp: drawn.grasp,
+        tools: drawn.tools,
+        obstacles: drawn.obstacles,
+        heights: drawn.heights,
         series,
         failed,
         targets,

@@ -150,7 +150,50 @@ pub struct Geometry {
     pub solids: Solids,
 }
 
+/// A [`Geometry`] as a page takes it: every link an index among the
+/// skeleton's drawn links.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Drawn {
+    /// The grasp's grippers.
+    pub grasp: Option<[usize; 2]>,
+    /// Frames whose paths are drawn: `(label, index)`.
+    pub tools: Vec<(String, usize)>,
+    /// Obstacles (`frame` an index).
+    pub obstacles: Vec<Obstacle>,
+    /// Height limits (`frame` an index).
+    pub heights: Vec<HeightLimit>,
+}
+
 impl Geometry {
+    /// The geometry on `skeleton`'s drawn links.
+    pub fn on(&self, skeleton: &Skeleton) -> Drawn {
+        let at = |link: usize| skeleton.index(link);
+        Drawn {
+            grasp: self.grasp.map(|[l, r]| [at(l.0), at(r.0)]),
+            tools: self
+                .tools
+                .iter()
+                .map(|(n, l)| (n.clone(), at(l.0)))
+                .collect(),
+            obstacles: self
+                .obstacles
+                .iter()
+                .map(|o| Obstacle {
+                    frame: at(o.frame),
+                    ..o.clone()
+                })
+                .collect(),
+            heights: self
+                .heights
+                .iter()
+                .map(|h| HeightLimit {
+                    frame: at(h.frame),
+                    ..h.clone()
+                })
+                .collect(),
+        }
+    }
+
     /// The links it names, which a skeleton keeps.
     pub fn named(&self) -> Vec<usize> {
         self.tools

@@ -35,7 +35,7 @@ pub use message::{Frame, Hello, Request, TaskInfo, MAX_MESSAGE, MAX_REACH, SPEED
 
 use crate::controller::{Controller, ControllerError, TaskHandle, Tick};
 use crate::scene::Solids;
-use crate::scene::{html_escape, scaled, Geometry, HeightLimit, Obstacle, Skeleton};
+use crate::scene::{html_escape, scaled, Geometry, Skeleton};
 use message::Check;
 use qpstack_core::KinematicState;
 use server::Shared;
@@ -444,30 +444,16 @@ fn hello(
         .collect();
     series.extend(["motion/speed_ratio".into(), "motion/acceleration".into()]);
     let g = &options.geometry;
-    let at = |link: usize| skeleton.index(link);
+    let drawn = g.on(skeleton);
     Hello {
         kind: "scene",
         title: options.title.clone(),
         links: skeleton.names().to_vec(),
         parents: skeleton.parents().to_vec(),
-        grasp: g.grasp.map(|[l, r]| [at(l.0), at(r.0)]),
-        tools: g.tools.iter().map(|(n, l)| (n.clone(), at(l.0))).collect(),
-        obstacles: g
-            .obstacles
-            .iter()
-            .map(|o| Obstacle {
-                frame: at(o.frame),
-                ..o.clone()
-            })
-            .collect(),
-        heights: g
-            .heights
-            .iter()
-            .map(|h| HeightLimit {
-                frame: at(h.frame),
-                ..h.clone()
-            })
-            .collect(),
+        grasp: drawn.grasp,
+        tools: drawn.tools,
+        obstacles: drawn.obstacles,
+        heights: drawn.heights,
         solids: g.solids.solids().to_vec(),
         tasks: tasks
             .iter()
