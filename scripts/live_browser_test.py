@@ -12,6 +12,7 @@ usage: live_browser_test.py QPSTACK_BINARY [--screenshot FILE.png]
 import argparse
 import base64
 import csv
+import math
 import os
 import shutil
 import signal
@@ -155,9 +156,11 @@ def main():
         rows = list(csv.DictReader(f))
     after = [r for r in rows if float(r["t"]) > dropped_at + SETTLE]
     assert after, "no ticks recorded after the drop"
-    worst_target = max(abs(float(r["arm/tool/target_" + a]) - dropped[k])
-                       for r in after for k, a in enumerate("xyz"))
-    worst = max(float(r["arm/tool/residual"]) for r in after)
+    offsets = [abs(float(r["arm/tool/target_" + a]) - dropped[k]) for r in after for k, a in enumerate("xyz")]
+    residuals = [float(r["arm/tool/residual"]) for r in after]
+    if not all(math.isfinite(x) for x in offsets + residuals):
+        problems.append("a recorded target or residual after the drop is not a number")
+    worst_target, worst = max(offsets), max(residuals)
     if worst_target > TOLERANCE:
         problems.append("the recorded target is %.2e m from the dropped one" % worst_target)
     if worst > TOLERANCE:

@@ -138,8 +138,9 @@ class Viewer:
     @property
     def clients(self) -> int: ...
     def update(self, q: ArrayLike) -> None:
-        """Draw the robot at ``q`` with the last tick's residuals; never waits for a page
-        (at most 60 frames a second). Raises ValueError (shape), ControllerError (NaN)."""
+        """Draw the robot at ``q`` with the last tick's residuals (before any ``step``: the
+        robot alone); never waits for a page (at most 60 frames a second). Raises ValueError
+        (shape), ControllerError (NaN)."""
     def targets(self) -> Dict[str, FloatArray]:
         """``{"stage/task": position}`` of the targets dropped since the last call."""
 

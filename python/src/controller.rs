@@ -29,8 +29,11 @@ pub(crate) struct Controller {
     pub(crate) handles: HashMap<String, TaskHandle>,
     /// Where its Python tasks leave their failures.
     pub(crate) shared: Arc<Shared>,
-    /// The last tick, for a viewer to show its residuals.
+    /// The last tick, for a viewer to show its residuals; none before the
+    /// first and after a failed one.
     pub(crate) last: Option<qpstack_specs::controller::Tick>,
+    /// Whether `step` has been called.
+    pub(crate) stepped: bool,
 }
 
 impl Controller {
@@ -49,6 +52,7 @@ impl Controller {
             handles: HashMap::new(),
             shared,
             last: None,
+            stepped: false,
         })
     }
 }
@@ -122,6 +126,7 @@ impl Controller {
         };
         self.shared.clear();
         self.last = None;
+        self.stepped = true;
         let tick = inner
             .step(&q, t, wrench.as_ref())
             .map_err(|e| match self.shared.take() {

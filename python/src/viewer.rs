@@ -80,7 +80,8 @@ impl Viewer {
     }
 
     /// Draws the robot at joint positions `q` (one per joint, as `step`
-    /// takes them) with the last tick's residuals, and applies what was done
+    /// takes them) with the last tick's residuals (before any `step`, the
+    /// robot alone, nothing failed), and applies what was done
     /// in the page since the last call. Never waits for a page: at most 60
     /// frames a second are sent, the rest dropped. Raises ValueError for a
     /// wrong shape, ControllerError for a NaN.
@@ -95,9 +96,12 @@ impl Viewer {
                 self.dropped.push((task, position));
             }
         }
-        self.inner
-            .update(rust, &q, c.last.as_ref())
-            .map_err(|e| ControllerError::new_err(e.to_string()))
+        let drawn = if c.stepped {
+            self.inner.update(rust, &q, c.last.as_ref())
+        } else {
+            self.inner.show(rust, &q)
+        };
+        drawn.map_err(|e| ControllerError::new_err(e.to_string()))
     }
 
     /// The targets dropped in the page since the last call, as

@@ -65,6 +65,12 @@ def test_a_dropped_target_reaches_the_controller_and_is_reported():
         scene = next_of(s, "scene")
         assert scene["targets"] == ["arm/tool"]
         assert scene["clock"] is False
+        # Before any tick: the robot drawn, no residual, nothing failed.
+        v.update(c.initial_positions())
+        before = next_of(s, "frame")
+        assert len(before["positions"]) == 3 * len(scene["links"])
+        assert before["failed"] is False and before["series"][0] is None
+        time.sleep(0.02)  # a frame period
         loop.run(20)
         frame = next_of(s, "frame")
         assert len(frame["positions"]) == 3 * len(scene["links"])

@@ -117,8 +117,10 @@
     status.t = f.t;
     status.tick = f.tick;
     if (status.frames === 1) { view.fit(); view.resetCamera(); }
+    // A loop that keeps its own clock has no pause or speed to show.
+    const clock = hello.clock ? (f.paused ? " (paused)" : "") + ", " + f.speed + "×" : "";
     info.textContent = "t = " + f.t.toFixed(2) + " s, tick " + f.tick + (f.phase ? ", phase " + f.phase : "") +
-      (f.paused ? " (paused)" : "") + ", " + f.speed + "×, " + f.clients + (f.clients === 1 ? " page" : " pages");
+      clock + ", " + f.clients + (f.clients === 1 ? " page" : " pages");
     warn.textContent = f.failed ? "this tick failed: the robot is stopped" : (f.notice || "");
     $("pause").textContent = f.paused ? "resume" : "pause";
     if (f.phase && document.activeElement !== phaseSelect) phaseSelect.value = f.phase;

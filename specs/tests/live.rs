@@ -331,6 +331,13 @@ fn the_page_pauses_resets_speeds_up_and_asks_for_a_phase() {
     send(&mut a, r#"{"type":"reset"}"#);
     let reset = frame_where(&mut a, "t back near 0", &|f| t(f) < 0.5 && t(f) < before);
     assert_eq!(reset["phase"], "approach");
+    // Paused, so the run's last tick is the time the page shows.
+    send(&mut a, r#"{"type":"pause"}"#);
+    let held = frame_where(&mut a, "paused after the reset", &|f| f["paused"] == true);
+    std::thread::sleep(Duration::from_millis(100));
+    let held = frame_where(&mut a, "paused", &|f| {
+        f["paused"] == true && t(f) == t(&held)
+    });
     let status = interrupt(&mut child);
     let mut said = String::new();
     let _ = std::io::Read::read_to_string(child.stdout.as_mut().expect("stdout"), &mut said);
@@ -339,11 +346,14 @@ fn the_page_pauses_resets_speeds_up_and_asks_for_a_phase() {
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary"))
             .expect("summary JSON");
-    // The outputs are those of the run since the reset.
-    let ticks = summary["ticks"].as_u64().unwrap_or(0) as f64 * 0.002;
+    // The outputs are those of the run since the reset: its ticks end at
+    // the paused time (the last tick's is t, the first's 0).
+    let ticks = summary["ticks"].as_u64().unwrap_or(0) as f64;
+    let recorded = (ticks - 1.0) * 0.002;
     assert!(
-        ticks < before + 5.0,
-        "{ticks} s recorded after a reset at {before} s"
+        (recorded - t(&held)).abs() < 1e-9,
+        "{recorded} s recorded, paused at {} s after a reset at {before} s",
+        t(&held)
     );
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -115,7 +115,7 @@ pub struct Hello {
 }
 
 /// One state of the robot, as the page draws it.
-#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Frame {
     /// Always `"frame"`.
     #[serde(rename = "type")]

@@ -113,7 +113,7 @@ pub struct ClockState {
 pub struct Viewer {
     url: String,
     warning: Option<String>,
-    frames: watch::Sender<Arc<Frame>>,
+    frames: watch::Sender<Option<Arc<Frame>>>,
     inbox: Receiver<Request>,
     reports: Receiver<String>,
     shared: Arc<Shared>,
@@ -170,7 +170,7 @@ impl Viewer {
             clock: options.clock,
         };
         let hello = hello(controller, &options, &skeleton, &check, &tasks, &targets);
-        let (frames, receiver) = watch::channel(Arc::new(Frame::default()));
+        let (frames, receiver) = watch::channel(None);
         let (inbox_tx, inbox) = sync_channel(server::INBOX);
         let (reports_tx, reports) = sync_channel(server::INBOX);
         let page = PAGE
@@ -323,9 +323,9 @@ impl Viewer {
     }
 
     /// Takes in a tick: the robot at joint positions `q` (the controller's
-    /// `q` order) and, when it succeeded, the tick. A frame goes to the pages
-    /// when the last is older than a frame period; it is replaced, never
-    /// queued, when a page is slow.
+    /// `q` order) and, when it succeeded, the tick (none: it failed, and the
+    /// robot was stopped). A frame goes to the pages when the last is older
+    /// than a frame period; it is replaced, never queued, when a page is slow.
     pub fn update(
         &mut self,
         controller: &Controller,
@@ -341,6 +341,26 @@ impl Viewer {
                 [Some(0.0), None]
             }
         };
+        self.publish(controller, q, tick, tick.is_none())
+    }
+
+    /// Shows the robot at joint positions `q` without a tick (none has run
+    /// yet): no residuals, no motion, nothing failed.
+    pub fn show(&mut self, controller: &Controller, q: &[f64]) -> Result<(), ViewerError> {
+        self.motion = [None, None];
+        self.publish(controller, q, None, false)
+    }
+
+    /// Sends a frame of the robot at `q` unless the last is younger than a
+    /// frame period.
+    fn publish(
+        &mut self,
+        controller: &Controller,
+        q: &[f64],
+        tick: Option<&Tick>,
+        failed: bool,
+    ) -> Result<(), ViewerError> {
+        let time = controller.time();
         let now = Instant::now();
         if self
             .published
@@ -385,7 +405,7 @@ impl Viewer {
             weights: self.tasks.iter().map(|&h| controller.weight(h)).collect(),
             gains: self.tasks.iter().map(|&h| controller.gain(h)).collect(),
             phase: controller.phase().map(String::from),
-            failed: tick.is_none(),
+            failed,
             paused: self.clock.paused,
             speed: self.clock.speed,
             clients: self.clients(),
@@ -395,7 +415,7 @@ impl Viewer {
                 .filter(|(_, at)| at.elapsed() < NOTICE)
                 .map(|(text, _)| text.clone()),
         };
-        self.frames.send_replace(Arc::new(frame));
+        self.frames.send_replace(Some(Arc::new(frame)));
         Ok(())
     }
 

@@ -27,8 +27,8 @@ pub struct Shared {
     pub page: String,
     /// The scene, as JSON.
     pub hello: String,
-    /// The latest frame.
-    pub frames: watch::Receiver<Arc<Frame>>,
+    /// The latest frame (none before the first update).
+    pub frames: watch::Receiver<Option<Arc<Frame>>>,
     /// Checked requests, for the controller's thread.
     pub inbox: SyncSender<Request>,
     /// What was refused or went wrong, for the controller's thread to report.
@@ -121,7 +121,7 @@ async fn page_task(socket: WebSocket, shared: Arc<Shared>) {
                     if changed.is_err() {
                         break;
                     }
-                    let frame = frames.borrow_and_update().clone();
+                    let Some(frame) = frames.borrow_and_update().clone() else { continue };
                     let Ok(text) = serde_json::to_string(&*frame) else { break };
                     if tx.send(Message::Text(text.into())).await.is_err() {
                         break;
